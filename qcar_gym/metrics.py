@@ -1,0 +1,71 @@
+"""Ride-comfort and road-holding metrics of PROBLEM.md, as pure batched functions.
+
+On a sampled response (``(n, n_samples)`` arrays, step ``dt``), integrals use the trapezoid rule:
+
+* ``HA  = 1/2 int a_t^2 dt``  (head acceleration)
+* ``CF  = max_k |a_t(t_k)| / sqrt(mean_k a_t(t_k)^2)``  (crest factor over all samples)
+* ``SD  = 1/2 int (z_s - z_u)^2 dt``,  ``TD = 1/2 int (z_u - z_r)^2 dt``
+* ``SMA = 1/2 int a_s^2 dt``
+* ``VDV = (int a_t^4 dt)^(1/4)``
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import IT, state_space
+from .params import Params
+from .simulate import Response
+
+#: Metric names every evaluation returns (besides ``J_mixed``).
+METRICS: tuple[str, ...] = ("HA", "CF", "SD", "TD", "SMA", "VDV")
+#: The objectives combined in the mixed objective (global criterion method, paper eq. 5).
+MIXED_TERMS: tuple[str, ...] = ("HA", "CF", "SD", "TD")
+
+
+def trapezoid(y: np.ndarray, dt: float) -> np.ndarray:
+    """Trapezoid rule over the last axis with constant step ``dt``."""
+    return dt * (y.sum(axis=-1) - 0.5 * (y[..., 0] + y[..., -1]))
+
+
+def crest_factor(a: np.ndarray) -> np.ndarray:
+    """Peak over RMS along the last axis."""
+    return np.abs(a).max(axis=-1) / np.sqrt(np.mean(a * a, axis=-1))
+
+
+def response_metrics(resp: Response, dt: float) -> dict[str, np.ndarray]:
+    """All metrics of :data:`METRICS` for a sampled response, each an ``(n,)`` array."""
+    a_t, a_s = resp.a_t, resp.a_s
+    sd, td = resp.suspension_deflection, resp.tyre_deflection
+    return {
+        "HA": 0.5 * trapezoid(a_t**2, dt),
+        "CF": crest_factor(a_t),
+        "SD": 0.5 * trapezoid(sd**2, dt),
+        "TD": 0.5 * trapezoid(td**2, dt),
+        "SMA": 0.5 * trapezoid(a_s**2, dt),
+        "VDV": trapezoid(a_t**4, dt) ** 0.25,
+    }
+
+
+def mixed_objective(metrics: dict[str, np.ndarray], ideal: dict[str, float]) -> np.ndarray:
+    """``J_mixed = sum_i ((J_i - J_i*) / J_i*)^2`` over ``HA, CF, SD, TD`` (paper eq. 5)."""
+    return sum(((metrics[k] - ideal[k]) / ideal[k]) ** 2 for k in MIXED_TERMS)
+
+
+def force_frequency_response(params: Params, X: np.ndarray, freq_hz: np.ndarray) -> np.ndarray:
+    """Complex ``F(jw) / Z_r(jw)`` [N/m] of the pelvis->thorax force, shape ``(n, n_freq)`` (paper Fig. 6).
+
+    ``F = -m_t a_t`` and ``a_t = A[4, :] x``, so ``F / Z_r = -m_t A[4, :] (jw I - A)^-1 B``.
+    """
+    A, B = state_space(params, np.atleast_2d(X))
+    w = 2.0 * np.pi * np.asarray(freq_hz, dtype=float)
+    eye = np.eye(A.shape[1])
+    M = 1j * w[None, :, None, None] * eye - A[:, None]  # (n, f, 8, 8)
+    rhs = np.broadcast_to(B[:, None, :, None], M.shape[:3] + (1,)).astype(complex)
+    x = np.linalg.solve(M, rhs)[..., 0]  # (n, f, 8)
+    return -params.m_t * np.einsum("nj,nfj->nf", A[:, 4 + IT, :], x)
+
+
+def to_db(H: np.ndarray) -> np.ndarray:
+    """Magnitude in dB re 1 (N/m for the force response)."""
+    return 20.0 * np.log10(np.abs(H))

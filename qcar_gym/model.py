@@ -1,0 +1,89 @@
+"""State-space form of the 4-DOF quarter car with driver (paper eqs. 1-4), batched over designs.
+
+State ``x = (z_t, z_p, z_s, z_u, z_t', z_p', z_s', z_u')`` [m, m/s], input ``u = z_r`` [m]:
+``x' = A x + B u``. Designs are rows ``(k_c, c_c, k_s, c_s)`` of an ``(n, 4)`` array.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .params import DESIGN_NAMES, Params
+
+#: Index of each coordinate in the state vector.
+IT, IP, IS, IU = 0, 1, 2, 3
+N_STATE = 8
+
+
+def as_designs(X, params: Params | None = None, *, check_box: bool = True) -> np.ndarray:
+    """Validate designs and return them as a float ``(n, 4)`` array (a ``(4,)`` input becomes ``(1, 4)``).
+
+    Raises ``ValueError`` for a wrong shape, non-finite or non-positive values and, when ``check_box``,
+    designs outside ``params.bounds`` (nothing is clipped).
+    """
+    try:
+        arr = np.asarray(X, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"designs must be numeric of shape (n, 4) or (4,) ordered {DESIGN_NAMES}") from None
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 4 or arr.shape[0] == 0:
+        raise ValueError(
+            f"designs must have shape (n, 4) or (4,) ordered {DESIGN_NAMES}, got shape {np.shape(X)}"
+        )
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be finite, got {arr[r, c]!r}")
+    if check_box and params is not None:
+        b = params.bounds_array
+        out = (arr < b[:, 0]) | (arr > b[:, 1])
+        if out.any():
+            r, c = np.argwhere(out)[0]
+            raise ValueError(
+                f"design {r}: {DESIGN_NAMES[c]}={arr[r, c]!r} is outside the design box "
+                f"[{b[c, 0]!r}, {b[c, 1]!r}]"
+            )
+    nonpos = arr <= 0
+    if nonpos.any():
+        r, c = np.argwhere(nonpos)[0]
+        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be > 0, got {arr[r, c]!r}")
+    return arr
+
+
+def mass_stiffness_damping(params: Params, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mass vector ``(4,)`` and stiffness / damping matrices ``(n, 4, 4)`` for designs ``X`` ``(n, 4)``."""
+    X = np.asarray(X, dtype=float)
+    n = X.shape[0]
+    k_c, c_c, k_s, c_s = X.T
+    M = np.array([params.m_t, params.m_p, params.m_s, params.m_u])
+
+    def chain(top: float, cushion: np.ndarray, susp: np.ndarray, tyre: float) -> np.ndarray:
+        # Springs/dampers in series: thorax-pelvis, pelvis-sprung, sprung-unsprung, unsprung-road.
+        out = np.zeros((n, 4, 4))
+        links = [(IT, IP, np.full(n, top)), (IP, IS, cushion), (IS, IU, susp)]
+        for i, j, k in links:
+            out[:, i, i] += k
+            out[:, j, j] += k
+            out[:, i, j] -= k
+            out[:, j, i] -= k
+        out[:, IU, IU] += tyre
+        return out
+
+    K = chain(params.k_t, k_c, k_s, params.k_y)
+    C = chain(params.c_t, c_c, c_s, 0.0)
+    return M, K, C
+
+
+def state_space(params: Params, X) -> tuple[np.ndarray, np.ndarray]:
+    """Batched ``A`` ``(n, 8, 8)`` and ``B`` ``(n, 8)`` of ``x' = A x + B z_r`` for designs ``X``."""
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    M, K, C = mass_stiffness_damping(params, X)
+    n = X.shape[0]
+    A = np.zeros((n, N_STATE, N_STATE))
+    A[:, :4, 4:] = np.eye(4)
+    A[:, 4:, :4] = -K / M[:, None]
+    A[:, 4:, 4:] = -C / M[:, None]
+    B = np.zeros((n, N_STATE))
+    B[:, 4 + IU] = params.k_y / params.m_u  # the tyre pushes the unsprung mass by k_y z_r
+    return A, B

@@ -1,0 +1,109 @@
+"""Exact sampled response of the model to any road sampled at ``dt`` (first-order hold), batched.
+
+The input between samples is the straight line through them, so the discretisation
+``x_{k+1} = Phi x_k + G0 u_k + G1 u_{k+1}`` (from one matrix exponential of the augmented system
+``[x, u, u']``) gives the continuous solution at the samples, not an integrator's estimate. For the step the
+line is the road itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .model import IP, IS, IT, IU, N_STATE, state_space
+from .params import Params
+
+
+@dataclass(frozen=True)
+class Response:
+    """Sampled time series of a batch of designs, all shaped ``(n, n_samples)`` except ``t``.
+
+    ``z`` holds displacements ``(n, 4, n_samples)`` in the order thorax, pelvis, sprung, unsprung;
+    ``v`` and ``a`` the velocities and accelerations in that order.
+    """
+
+    t: np.ndarray
+    z_r: np.ndarray
+    z: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    m_t: float
+
+    @property
+    def z_t(self) -> np.ndarray:
+        return self.z[:, IT]
+
+    @property
+    def a_t(self) -> np.ndarray:
+        """Head (thorax) acceleration [m/s^2]."""
+        return self.a[:, IT]
+
+    @property
+    def a_s(self) -> np.ndarray:
+        """Sprung mass acceleration [m/s^2]."""
+        return self.a[:, IS]
+
+    @property
+    def suspension_deflection(self) -> np.ndarray:
+        return self.z[:, IS] - self.z[:, IU]
+
+    @property
+    def tyre_deflection(self) -> np.ndarray:
+        return self.z[:, IU] - self.z_r
+
+    @property
+    def force(self) -> np.ndarray:
+        """Force transmitted pelvis -> thorax ``k_t (z_t - z_p) + c_t (z_t' - z_p') = -m_t a_t`` [N]."""
+        return -self.m_t * self.a_t
+
+
+def foh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact first-order-hold discretisation of batched ``(A, B)``: returns ``Phi, G0, G1``."""
+    n = A.shape[0]
+    M = np.zeros((n, N_STATE + 2, N_STATE + 2))
+    M[:, :N_STATE, :N_STATE] = A
+    M[:, :N_STATE, N_STATE] = B
+    M[:, N_STATE, N_STATE + 1] = 1.0
+    E = expm(M * dt)
+    Phi = E[:, :N_STATE, :N_STATE]
+    F1 = E[:, :N_STATE, N_STATE]  # response to u_k held
+    F2 = E[:, :N_STATE, N_STATE + 1]  # response to slope u' = (u_{k+1} - u_k) / dt
+    return Phi, F1 - F2 / dt, F2 / dt
+
+
+def simulate(params: Params, X: np.ndarray, z_r: np.ndarray) -> Response:
+    """Response of designs ``X`` ``(n, 4)`` (already validated) to road samples ``z_r`` ``(n_samples,)``.
+
+    The system starts at rest at zero displacement; ``z_r[0]`` may be non-zero (a step at ``t = 0``).
+    """
+    X = np.atleast_2d(X)
+    z_r = np.asarray(z_r, dtype=float)
+    t = params.t
+    if z_r.shape != t.shape:
+        raise ValueError(f"z_r must have one value per sample, shape {t.shape}, got {z_r.shape}")
+    A, B = state_space(params, X)
+    Phi, G0, G1 = foh_discretize(A, B, params.dt)
+    n, K = X.shape[0], t.size
+    xs = np.empty((K, n, N_STATE))
+    x = np.zeros((n, N_STATE))
+    xs[0] = x
+    PhiT = np.ascontiguousarray(np.swapaxes(Phi, 1, 2))
+    for k in range(K - 1):
+        x = np.einsum("ni,nij->nj", x, PhiT) + G0 * z_r[k] + G1 * z_r[k + 1]
+        xs[k + 1] = x
+    xs = np.moveaxis(xs, 0, 1)  # (n, K, 8)
+    acc = np.einsum("nij,nkj->nki", A[:, 4:, :], xs) + B[:, None, 4:] * z_r[None, :, None]
+    return Response(
+        t=t,
+        z_r=np.broadcast_to(z_r, (n, K)).copy(),
+        z=np.moveaxis(xs[:, :, :4], 2, 1).copy(),
+        v=np.moveaxis(xs[:, :, 4:], 2, 1).copy(),
+        a=np.moveaxis(acc, 2, 1).copy(),
+        m_t=params.m_t,
+    )
+
+
+__all__ = ["Response", "foh_discretize", "simulate", "IT", "IP", "IS", "IU"]

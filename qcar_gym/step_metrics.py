@@ -1,0 +1,174 @@
+"""Closed-form metrics of the step response, batched: the fast evaluator of the paper scenario.
+
+After the step the deviation from the new equilibrium ``x~ = x - h (1,1,1,1,0,0,0,0)`` obeys ``x~' = A x~``,
+so every output used by the metrics is a sum of modes ``y(t) = sum_i r_i exp(lam_i t)`` with
+``A = V diag(lam) V^-1`` and ``r_i = (c V)_i (V^-1 x~(0))_i``. Then, exactly:
+
+* ``int_0^T y^2 dt = sum_ij r_i r_j (exp((lam_i+lam_j) T) - 1) / (lam_i+lam_j)``  (HA, SD, TD, SMA)
+* ``int_0^T a^4 dt`` likewise over the 330 multisets ``i<=j<=k<=l`` with multinomial weights  (VDV)
+* ``sum_k a(t_k)^2`` as a geometric series in ``exp((lam_i+lam_j) dt)``  (CF's RMS over the samples)
+* ``max_k |a(t_k)|`` by evaluating the samples in blocks and stopping once the envelope
+  ``sum_i |r_i| |exp(lam_i t_k)|`` (an upper bound on every later sample) is below the running maximum.
+
+Designs whose eigenvector matrix is ill-conditioned (near-repeated modes, where modal sums lose digits) are
+evaluated instead on the exact sampled response (:func:`qcar_gym.simulate.simulate`), so the result is exact
+either way.
+"""
+
+from __future__ import annotations
+
+import itertools
+from math import factorial
+
+import numpy as np
+
+from .metrics import response_metrics
+from .model import IS, IT, IU, state_space
+from .params import Params
+from .roads import StepRoad
+from .simulate import simulate
+
+#: Designs with cond_1(V) above this use the sampled-response path.
+COND_LIMIT = 1e6
+_BLOCK = 32  # samples evaluated per block when searching the peak
+
+_CHUNK = 512  # designs per chunk: keeps the (designs, 330) temporaries in cache
+# a^4 = sum over multisets i<=j<=k<=l of 8 modes, with multinomial weights; each multiset is written as a
+# product of two pairs (i, j), (k, l) so one complex product per term builds its coefficient.
+_PAIRS = list(itertools.combinations_with_replacement(range(8), 2))  # 36 pairs
+_PAIR_I, _PAIR_J = np.array(_PAIRS).T
+_QUAD = list(itertools.combinations_with_replacement(range(8), 4))  # 330 multisets
+_QUAD_U = np.array([_PAIRS.index((q[0], q[1])) for q in _QUAD])
+_QUAD_V = np.array([_PAIRS.index((q[2], q[3])) for q in _QUAD])
+_QUAD_W = np.array([factorial(4) / np.prod([factorial(q.count(m)) for m in set(q)]) for q in _QUAD])
+
+
+def _exp_integral(S: np.ndarray, expST: np.ndarray, T: float) -> np.ndarray:
+    """``int_0^T exp(S t) dt = (exp(S T) - 1) / S`` given ``exp(S T)``; expm1 where ``|S T|`` is small."""
+    out = (expST - 1.0) / S
+    small = np.abs(S) * T < 1.0
+    if small.any():
+        s = S[small]
+        tiny = np.abs(s) * T < 1e-12
+        s_safe = np.where(tiny, 1.0, s)
+        out[small] = np.where(tiny, T, np.expm1(s_safe * T) / s_safe)
+    return out
+
+
+def _expm1_complex(z: np.ndarray) -> np.ndarray:
+    """``exp(z) - 1`` for complex ``z`` in real arithmetic, accurate for small ``|z|``."""
+    a, b = z.real, z.imag
+    em1 = np.expm1(a)
+    sin_half = np.sin(0.5 * b)
+    return (em1 * np.cos(b) - 2.0 * sin_half * sin_half) + 1j * ((em1 + 1.0) * np.sin(b))
+
+
+def _sum_exp(S: np.ndarray, expSK: np.ndarray, dt: float, n_samples: int) -> np.ndarray:
+    """``sum_{k=0}^{K-1} exp(S k dt) = (exp(S K dt) - 1) / (exp(S dt) - 1)`` given ``exp(S K dt)``."""
+    den = _expm1_complex(S * dt)
+    small = np.abs(S) * dt * n_samples < 1.0
+    num = expSK - 1.0
+    if small.any():
+        num[small] = _expm1_complex(S[small] * dt * n_samples)
+    tiny = np.abs(den) < 1e-300
+    return np.where(tiny, float(n_samples), num / np.where(tiny, 1.0, den))
+
+
+def _quad(r: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    return np.einsum("ni,nij,nj->n", r, kernel, r).real
+
+
+def _peak(r: np.ndarray, mu: np.ndarray, n_samples: int) -> np.ndarray:
+    """``max_k |Re sum_i r_i mu_i^k|`` over ``k < n_samples``, stopping on the envelope bound."""
+    n = r.shape[0]
+    peak = np.zeros(n)
+    # mu^j for one block, by repeated squaring of the step (exact up to rounding, no per-sample exp).
+    P = np.empty(mu.shape + (_BLOCK,), dtype=complex)
+    P[..., 0] = 1.0
+    filled = 1
+    step = mu.copy()
+    while filled < _BLOCK:
+        m = min(filled, _BLOCK - filled)
+        P[..., filled : filled + m] = P[..., :m] * step[..., None]
+        filled += m
+        step = step * step
+    mu_block = P[..., -1] * mu
+    P_real = np.concatenate([P.real, -P.imag], axis=1)  # (n, 16, BLOCK): Re(w P) = [Re w, Im w] @ this
+    w = r.astype(complex)
+    active = np.arange(n)
+    k0 = 0
+    while active.size and k0 < n_samples:
+        wa = w[active]
+        wr = np.concatenate([wa.real, wa.imag], axis=1)[:, None, :]
+        a = np.matmul(wr, P_real[active])[:, 0, :]
+        if k0 + _BLOCK > n_samples:
+            a = a[:, : n_samples - k0]
+        peak[active] = np.maximum(peak[active], np.abs(a).max(axis=1))
+        w[active] = wa * mu_block[active]
+        k0 += _BLOCK
+        envelope = np.abs(w[active]).sum(axis=1)
+        active = active[envelope > peak[active]]
+    return peak
+
+
+def step_metrics(params: Params, X: np.ndarray, h: float | None = None) -> dict[str, np.ndarray]:
+    """Metrics ``HA, CF, SD, TD, SMA, VDV`` of the step response for validated designs ``X`` ``(n, 4)``.
+
+    ``h`` defaults to ``params.h``. Integrals are exact; CF uses the samples ``t_k = k dt``, ``k = 0..T/dt``.
+    """
+    X = np.atleast_2d(X)
+    parts = [_step_metrics_chunk(params, X[i : i + _CHUNK], h) for i in range(0, X.shape[0], _CHUNK)]
+    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+
+
+def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[str, np.ndarray]:
+    h = params.h if h is None else float(h)
+    T = params.T
+    A, _ = state_space(params, X)
+    n = A.shape[0]
+    lam, V = np.linalg.eig(A)
+    Vinv = np.linalg.inv(V)
+    cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(Vinv).sum(axis=1).max(axis=1)
+    # x~(0) = -h (1,1,1,1,0,0,0,0): q = V^-1 x~(0)
+    q = -h * Vinv[:, :, :4].sum(axis=2)
+    # Output rows c (n, 8) for a_t, a_s (rows of A), suspension and tyre deflection (x~_s - x~_u, x~_u).
+    rows = np.zeros((n, 4, 8))
+    rows[:, 0] = A[:, 4 + IT]
+    rows[:, 1] = A[:, 4 + IS]
+    rows[:, 2, IS], rows[:, 2, IU] = 1.0, -1.0
+    rows[:, 3, IU] = 1.0
+    R = np.einsum("nki,nij->nkj", rows, V) * q[:, None, :]  # modal coefficients (n, 4 outputs, 8)
+    r_at, r_as, r_sd, r_td = R[:, 0], R[:, 1], R[:, 2], R[:, 3]
+    eT = np.exp(lam * T)
+
+    S2 = lam[:, :, None] + lam[:, None, :]
+    mu = np.exp(lam * params.dt)
+    eT2 = eT[:, :, None] * eT[:, None, :]
+    E2 = _exp_integral(S2, eT2, T)
+    n_samples = params.n_steps + 1
+    out = {
+        "HA": 0.5 * _quad(r_at, E2),
+        "SD": 0.5 * _quad(r_sd, E2),
+        "TD": 0.5 * _quad(r_td, E2),
+        "SMA": 0.5 * _quad(r_as, E2),
+    }
+    # samples run to t = T, so sum_k exp(S k dt) has K = n_steps + 1 terms: exp(S K dt) = exp(S T) mu_i mu_j
+    ms = _quad(r_at, _sum_exp(S2, eT2 * mu[:, :, None] * mu[:, None, :], params.dt, n_samples)) / n_samples
+    peak = _peak(r_at, mu, n_samples)
+    out["CF"] = peak / np.sqrt(ms)
+    # int a^4: pairs first (36), then products of two pairs (330 multisets).
+    r2 = r_at[:, _PAIR_I] * r_at[:, _PAIR_J]
+    e2 = eT[:, _PAIR_I] * eT[:, _PAIR_J]
+    s2 = lam[:, _PAIR_I] + lam[:, _PAIR_J]
+    S4 = s2[:, _QUAD_U] + s2[:, _QUAD_V]
+    E4 = _exp_integral(S4, e2[:, _QUAD_U] * e2[:, _QUAD_V], T)
+    a4 = (r2[:, _QUAD_U] * r2[:, _QUAD_V] * E4) @ _QUAD_W
+    out["VDV"] = np.maximum(a4.real, 0.0) ** 0.25
+
+    bad = np.flatnonzero(~(cond < COND_LIMIT))
+    if bad.size:
+        resp = simulate(params, X[bad], StepRoad(h).profile(params.t, h))
+        slow = response_metrics(resp, params.dt)
+        for key in out:
+            out[key][bad] = slow[key]
+    return out
