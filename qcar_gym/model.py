@@ -34,20 +34,20 @@ def as_designs(X, params: Params | None = None, *, check_box: bool = True) -> np
     bad = ~np.isfinite(arr)
     if bad.any():
         r, c = np.argwhere(bad)[0]
-        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be finite, got {arr[r, c]!r}")
+        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be finite, got {float(arr[r, c])!r}")
     if check_box and params is not None:
         b = params.bounds_array
         out = (arr < b[:, 0]) | (arr > b[:, 1])
         if out.any():
             r, c = np.argwhere(out)[0]
             raise ValueError(
-                f"design {r}: {DESIGN_NAMES[c]}={arr[r, c]!r} is outside the design box "
-                f"[{b[c, 0]!r}, {b[c, 1]!r}]"
+                f"design {r}: {DESIGN_NAMES[c]}={float(arr[r, c])!r} is outside the design box "
+                f"[{float(b[c, 0])!r}, {float(b[c, 1])!r}]"
             )
     nonpos = arr <= 0
     if nonpos.any():
         r, c = np.argwhere(nonpos)[0]
-        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be > 0, got {arr[r, c]!r}")
+        raise ValueError(f"design {r}: {DESIGN_NAMES[c]} must be > 0, got {float(arr[r, c])!r}")
     return arr
 
 

@@ -89,7 +89,7 @@ class Params:
             lo, hi = arr[i]
             if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo < hi):
                 raise ValueError(
-                    f"bounds for {name} must be finite with 0 < lo < hi, got [{lo!r}, {hi!r}]"
+                    f"bounds for {name} must be finite with 0 < lo < hi, got [{float(lo)!r}, {float(hi)!r}]"
                 )
         object.__setattr__(self, "bounds", tuple((float(lo), float(hi)) for lo, hi in arr))
 

@@ -23,8 +23,11 @@ ISO8608_GD0: dict[str, float] = {
 }
 
 
-def _positive(name: str, v: float) -> float:
-    v = float(v)
+def _positive(name: str, value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
     if not math.isfinite(v) or v <= 0:
         raise ValueError(f"{name} must be a positive finite number, got {v!r}")
     return v
@@ -98,9 +101,11 @@ class ISO8608Road:
         n = self.n_min + dn * (np.arange(self.n_waves) + 0.5)
         amp = np.sqrt(2.0 * ISO8608_GD0[self.road_class] * (n / 0.1) ** -2 * dn)
         phi = rng.uniform(0.0, 2.0 * np.pi, self.n_waves)
-        x = self.speed * np.asarray(t, dtype=float)
-        z = np.cos(2.0 * np.pi * np.multiply.outer(x, n) + phi) @ amp
-        return z - np.cos(phi) @ amp
+        x = self.speed * np.asarray(t, dtype=float).ravel()
+        z = np.empty_like(x)
+        for i in range(0, x.size, 2048):  # chunks keep the (samples, waves) temporary small
+            z[i : i + 2048] = np.cos(2.0 * np.pi * np.multiply.outer(x[i : i + 2048], n) + phi) @ amp
+        return (z - np.cos(phi) @ amp).reshape(np.shape(t))
 
 
 Road = StepRoad | BumpRoad | ISO8608Road

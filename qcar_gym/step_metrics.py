@@ -10,7 +10,7 @@ so every output used by the metrics is a sum of modes ``y(t) = sum_i r_i exp(lam
 * ``max_k |a(t_k)|`` by evaluating the samples in blocks and stopping once the envelope
   ``sum_i |r_i| |exp(lam_i t_k)|`` (an upper bound on every later sample) is below the running maximum.
 
-Designs whose eigenvector matrix is ill-conditioned (near-repeated modes, where modal sums lose digits) are
+Designs with an ill-conditioned eigenvalue (near-repeated modes, where modal sums lose digits) are
 evaluated instead on the exact sampled response (:func:`qcar_gym.simulate.simulate`), so the result is exact
 either way.
 """
@@ -22,13 +22,13 @@ from math import factorial
 
 import numpy as np
 
-from .metrics import response_metrics
-from .model import IS, IT, IU, state_space
+from .metrics import METRICS, response_metrics
+from .model import IS, IT, IU, mass_stiffness_damping, state_space
 from .params import Params
 from .roads import StepRoad
 from .simulate import simulate
 
-#: Designs with cond_1(V) above this use the sampled-response path.
+#: Designs with an eigenvalue condition number above this use the sampled-response path.
 COND_LIMIT = 1e6
 _BLOCK = 32  # samples evaluated per block when searching the peak
 
@@ -121,24 +121,49 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None) -> dict[
     return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
 
+def _modes(params: Params, X: np.ndarray, h: float):
+    """Eigenvalues ``lam`` (n, 8), mode shapes ``v`` (n, 8, 4) of the displacements, step amplitudes ``alpha``
+    (n, 8) and each eigenvalue's condition number (n, 8).
+
+    ``M z'' + C z' + K z = 0`` with symmetric tridiagonal ``K, C`` and diagonal ``M``: the eigenvalues come from
+    the 8x8 first-order form; each mode shape solves the tridiagonal ``Q(lam) v = 0``,
+    ``Q = lam^2 M + lam C + K``, by forward substitution from the thorax. The left eigenvector of the first-order
+    form is ``[-K v / lam, M v]``, so with ``z(0) = z0``, ``z'(0) = 0`` the modal amplitude is
+    ``alpha = v^T (lam M + C) z0 / v^T (2 lam M + C) v`` (no matrix inverse).
+    """
+    Mv, K, C = mass_stiffness_damping(params, X)
+    A, _ = state_space(params, X)
+    lam = np.linalg.eigvals(A)  # (n, 8)
+    L = lam[:, :, None, None]
+    Q = L * L * np.diag(Mv) + L * C[:, None] + K[:, None]  # (n, 8, 4, 4)
+    v = np.empty(lam.shape + (4,), dtype=complex)
+    v[..., 0] = 1.0
+    v[..., 1] = -Q[..., 0, 0] / Q[..., 0, 1]
+    v[..., 2] = -(Q[..., 1, 0] + Q[..., 1, 1] * v[..., 1]) / Q[..., 1, 2]
+    v[..., 3] = -(Q[..., 2, 1] * v[..., 1] + Q[..., 2, 2] * v[..., 2]) / Q[..., 2, 3]
+    v /= np.sqrt(np.sum(np.abs(v) ** 2, axis=-1, keepdims=True))
+    Mz = Mv * v  # M v (n, 8, 4)
+    Cv = np.einsum("nij,nmj->nmi", C, v)
+    Kv = np.einsum("nij,nmj->nmi", K, v)
+    den = np.sum(v * (2.0 * lam[..., None] * Mz + Cv), axis=-1)  # v^T (2 lam M + C) v (no conjugate)
+    # z0 = -h (1,1,1,1); C 1 = 0 (no damper to ground), so v^T (lam M + C) z0 = -h lam v^T M 1.
+    alpha = -h * lam * Mz.sum(axis=-1) / den
+    # Eigenvalue condition number ||x|| ||y|| / |y^T x| of the first-order form, x = [v, lam v].
+    nx = np.sqrt(1.0 + np.abs(lam) ** 2)
+    ny = np.sqrt(np.sum(np.abs(Kv / lam[..., None]) ** 2 + np.abs(Mz) ** 2, axis=-1))
+    cond = nx * ny / np.abs(den)
+    return lam, v, alpha, cond
+
+
 def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[str, np.ndarray]:
     h = params.h if h is None else float(h)
     T = params.T
-    A, _ = state_space(params, X)
-    n = A.shape[0]
-    lam, V = np.linalg.eig(A)
-    Vinv = np.linalg.inv(V)
-    cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(Vinv).sum(axis=1).max(axis=1)
-    # x~(0) = -h (1,1,1,1,0,0,0,0): q = V^-1 x~(0)
-    q = -h * Vinv[:, :, :4].sum(axis=2)
-    # Output rows c (n, 8) for a_t, a_s (rows of A), suspension and tyre deflection (x~_s - x~_u, x~_u).
-    rows = np.zeros((n, 4, 8))
-    rows[:, 0] = A[:, 4 + IT]
-    rows[:, 1] = A[:, 4 + IS]
-    rows[:, 2, IS], rows[:, 2, IU] = 1.0, -1.0
-    rows[:, 3, IU] = 1.0
-    R = np.einsum("nki,nij->nkj", rows, V) * q[:, None, :]  # modal coefficients (n, 4 outputs, 8)
-    r_at, r_as, r_sd, r_td = R[:, 0], R[:, 1], R[:, 2], R[:, 3]
+    lam, v, alpha, cond = _modes(params, X, h)
+    acc = alpha * lam * lam
+    r_at = acc * v[..., IT]  # modal coefficients of each output: y(t) = sum_i r_i exp(lam_i t)
+    r_as = acc * v[..., IS]
+    r_sd = alpha * (v[..., IS] - v[..., IU])
+    r_td = alpha * v[..., IU]
     eT = np.exp(lam * T)
 
     S2 = lam[:, :, None] + lam[:, None, :]
@@ -165,10 +190,10 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[
     a4 = (r2[:, _QUAD_U] * r2[:, _QUAD_V] * E4) @ _QUAD_W
     out["VDV"] = np.maximum(a4.real, 0.0) ** 0.25
 
-    bad = np.flatnonzero(~(cond < COND_LIMIT))
+    bad = np.flatnonzero(~(cond.max(axis=1) < COND_LIMIT))
     if bad.size:
         resp = simulate(params, X[bad], StepRoad(h).profile(params.t, h))
         slow = response_metrics(resp, params.dt)
         for key in out:
             out[key][bad] = slow[key]
-    return out
+    return {key: out[key] for key in METRICS}

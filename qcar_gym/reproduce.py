@@ -1,0 +1,132 @@
+"""``qcar reproduce``: the paper's Table 1 and Figs. 2-6 from the project's own reference optima."""
+
+from __future__ import annotations
+
+import csv
+import pathlib
+
+import numpy as np
+
+from .metrics import METRICS, force_frequency_response, to_db
+from .problem import Problem, make_problem
+
+#: Table 1's rows: label -> objective whose reference optimum fills it (None: a classic design).
+TABLE1_ROWS: tuple[tuple[str, str | None], ...] = (
+    ("Classic (lower)", None),
+    ("Classic (upper)", None),
+    ("SMA", "SMA"),
+    ("HA", "HA"),
+    ("CF", "CF"),
+    ("SD", "SD"),
+    ("TD", "TD"),
+    ("Mixed", "mixed"),
+)
+TABLE1_COLUMNS: tuple[str, ...] = ("k_c", "c_c", "k_s", "c_s", "CF", "VDV", "HA", "SD", "TD", "SMA", "J_mixed")
+
+
+def table1(prob: Problem) -> list[dict]:
+    """Table 1 as a list of rows (``method`` plus :data:`TABLE1_COLUMNS`)."""
+    designs = []
+    for label, obj in TABLE1_ROWS:
+        if obj is None:
+            designs.append(prob.classic["lower" if "lower" in label else "upper"])
+        else:
+            designs.append(prob.reference(obj).x)
+    X = np.array(designs)
+    m = prob.evaluate(X)
+    rows = []
+    for i, (label, _) in enumerate(TABLE1_ROWS):
+        row = {"method": label, **dict(zip(prob.names, X[i].tolist()))}
+        row.update({k: float(m[k][i]) for k in (*METRICS, "J_mixed")})
+        rows.append({k: row[k] for k in ("method", *TABLE1_COLUMNS)})
+    return rows
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def table_markdown(rows: list[dict]) -> str:
+    cols = list(rows[0])
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_fmt(r[c]) for c in cols) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _figures(prob: Problem, out: pathlib.Path) -> list[pathlib.Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lower, upper = prob.classic["lower"], prob.classic["upper"]
+    opt = prob.reference("mixed").x
+    X = np.array([lower, upper, opt])
+    labels = ["classic, cushion lower bound", "classic, cushion upper bound", "mixed optimum"]
+    styles = [dict(color="C0"), dict(color="C3"), dict(color="k", lw=1.8)]
+    resp = prob.response(X)
+    t = resp.t
+    paths = []
+
+    def save(fig, name):
+        p = out / name
+        fig.tight_layout()
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i in (0, 1):
+        ax.plot(t, resp.z_t[i], label=labels[i], **styles[i])
+    ax.plot(t, resp.z_r[0], "k--", lw=1, label="step input")
+    ax.set(xlabel="time [s]", ylabel="thorax position $z_t$ [m]", title="Fig. 2 - step response, classic designs")
+    ax.legend()
+    save(fig, "fig2_step_response_classic.png")
+
+    for name, series, ylabel, title in (
+        ("fig3_step_response_optimum.png", resp.z_t, "thorax position $z_t$ [m]", "Fig. 3 - step response"),
+        ("fig4_head_acceleration.png", resp.a_t, "head acceleration $a_t$ [m/s$^2$]", "Fig. 4 - head acceleration"),
+        ("fig5_transmitted_force.png", resp.force, "transmitted force $F$ [N]",
+         "Fig. 5 - force pelvis to thorax"),
+    ):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for i in range(3):
+            ax.plot(t, series[i], label=labels[i], **styles[i])
+        if name.startswith("fig3"):
+            ax.plot(t, resp.z_r[0], "k--", lw=1, label="step input")
+        ax.set(xlabel="time [s]", ylabel=ylabel, title=title + f" (step h = {prob.params.h:g} m)")
+        ax.legend()
+        save(fig, name)
+
+    freq = np.logspace(np.log10(0.1), np.log10(20.0), 400)
+    H = to_db(force_frequency_response(prob.params, X, freq))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i in range(3):
+        ax.semilogx(freq, H[i], label=labels[i], **styles[i])
+    ax.set(xlabel="frequency [Hz]", ylabel="|F / Z_r| [dB re 1 N/m]",
+           title="Fig. 6 - frequency response of the transmitted force")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    save(fig, "fig6_force_frequency_response.png")
+    return paths
+
+
+def reproduce(out: str | pathlib.Path = "paper_out", prob: Problem | None = None) -> list[pathlib.Path]:
+    """Write Table 1 (``table1.md``, ``table1.csv``) and Figs. 2-6 (PNG) into ``out``; return the paths."""
+    prob = prob or make_problem("paper")
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = table1(prob)
+    md = out / "table1.md"
+    md.write_text(
+        "# Table 1 - spring and damping coefficients with CF and VDV for each objective\n\n"
+        f"Paper preset, road step h = {prob.params.h:g} m, T = {prob.params.T:g} s, dt = {prob.params.dt:g} s. "
+        "Each optimum is the project's deterministic reference solver's global minimum over the design box.\n\n"
+        + table_markdown(rows)
+    )
+    csv_path = out / "table1.csv"
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return [md, csv_path, *_figures(prob, out)]

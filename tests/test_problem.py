@@ -1,0 +1,89 @@
+"""The design problem's contract: shapes, ideal point (re-derived), reference optima, h-independence."""
+
+import numpy as np
+import pytest
+
+import qcar_gym
+from qcar_gym.metrics import MIXED_TERMS
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return qcar_gym.make_problem("paper")
+
+
+def test_contract(prob):
+    assert prob.names == ("k_c", "c_c", "k_s", "c_s")
+    np.testing.assert_allclose(prob.bounds, [[2500, 20000], [131.59, 1649.3], [8000, 24000], [490, 1470]])
+    np.testing.assert_allclose(prob.classic["lower"], [2500, 131.59, 16000, 980])
+    np.testing.assert_allclose(prob.classic["upper"], [20000, 1649.3, 16000, 980])
+    assert set(prob.ideal) == set(MIXED_TERMS)
+    m = prob.evaluate(np.array([prob.classic["lower"]] * 3))
+    assert {"HA", "CF", "SD", "TD", "SMA", "VDV", "J_mixed"} <= set(m)
+    assert all(v.shape == (3,) for v in m.values())
+    assert prob.evaluate(prob.classic["lower"])["J_mixed"].shape == (1,)
+
+
+def test_mixed_objective_is_the_global_criterion(prob):
+    X = prob.bounds[:, 0] + np.random.default_rng(0).random((10, 4)) * np.ptp(prob.bounds, axis=1)
+    m = prob.evaluate(X)
+    expected = sum(((m[k] - prob.ideal[k]) / prob.ideal[k]) ** 2 for k in MIXED_TERMS)
+    np.testing.assert_allclose(m["J_mixed"], expected, rtol=1e-14)
+    np.testing.assert_allclose(prob.objective("J_mixed")(X), m["J_mixed"], rtol=1e-14)
+    np.testing.assert_allclose(prob.objective("CF")(X), m["CF"], rtol=1e-14)
+
+
+def test_ideal_point_rederived_matches_cache(prob):
+    """Re-derive every individual minimum with the reference solver; the shipped cache must agree."""
+    for key in MIXED_TERMS:
+        fresh = prob.solve_reference(key)
+        assert fresh.fun == pytest.approx(prob.ideal[key], rel=1e-6), key
+
+
+def test_ideal_point_not_beaten_by_dense_random_sample(prob):
+    X = prob.bounds[:, 0] + np.random.default_rng(1).random((40_000, 4)) * np.ptp(prob.bounds, axis=1)
+    corners = np.array(np.meshgrid(*prob.bounds, indexing="ij")).reshape(4, -1).T
+    m = prob.metrics(np.vstack([X, corners]))
+    for key in MIXED_TERMS:
+        assert m[key].min() >= prob.ideal[key] * (1 - 1e-9), key
+        # ... and the sample gets close, so the ideal is not an unreachable number either
+        assert m[key].min() <= prob.ideal[key] * 1.10, key
+    ref = prob.reference("mixed")
+    assert prob.objective("mixed")(np.vstack([X, corners])).min() >= ref.fun * (1 - 1e-9)
+    assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-12)
+
+
+def test_reference_optima_lie_in_box(prob):
+    for key in qcar_gym.OBJECTIVES:
+        ref = prob.reference(key)
+        assert np.all(ref.x >= prob.bounds[:, 0]) and np.all(ref.x <= prob.bounds[:, 1])
+
+
+@pytest.mark.slow
+def test_normalised_objective_independent_of_h_slow(prob):
+    """Fresh ideal point for h = 0.2 (reference solver run again): J_mixed equals the h = 0.02 one."""
+    big = qcar_gym.make_problem("paper", h=0.2)
+    X = prob.bounds[:, 0] + np.random.default_rng(2).random((50, 4)) * np.ptp(prob.bounds, axis=1)
+    np.testing.assert_allclose(big.evaluate(X)["J_mixed"], prob.evaluate(X)["J_mixed"], rtol=1e-6)
+
+
+def test_normalised_objective_independent_of_h(prob):
+    """The ideal point of h = 0.2 found by the reference solver scales as the metrics do (HA, SD, TD ~ h^2)."""
+    big = qcar_gym.make_problem("paper", h=0.2)
+    for key, power in (("SD", 2), ("HA", 2)):
+        fresh = big.solve_reference(key)
+        assert fresh.fun == pytest.approx(prob.ideal[key] * 10.0**power, rel=1e-6)
+    X = prob.bounds[:, 0] + np.random.default_rng(2).random((50, 4)) * np.ptp(prob.bounds, axis=1)
+    np.testing.assert_allclose(big.metrics(X)["CF"], prob.metrics(X)["CF"], rtol=1e-10)
+
+
+def test_overrides_flow_through(prob):
+    heavy = qcar_gym.make_problem("paper", m=90.0, bounds=[[2500, 10000], [131.59, 1649.3], [8000, 24000],
+                                                           [490, 1470]])
+    assert heavy.params.m_t == pytest.approx(2 * 90 / 7)
+    x = prob.classic["lower"]
+    assert heavy.metrics(x)["HA"][0] != pytest.approx(prob.metrics(x)["HA"][0], rel=1e-3)
+    with pytest.raises(ValueError, match="outside"):
+        heavy.metrics(prob.classic["upper"])
+    # a new parameter set must not use the paper's cached ideal point
+    assert heavy.fingerprint() != prob.fingerprint()
