@@ -41,6 +41,12 @@ _QUAD = list(itertools.combinations_with_replacement(range(8), 4))  # 330 multis
 _QUAD_U = np.array([_PAIRS.index((q[0], q[1])) for q in _QUAD])
 _QUAD_V = np.array([_PAIRS.index((q[2], q[3])) for q in _QUAD])
 _QUAD_W = np.array([factorial(4) / np.prod([factorial(q.count(m)) for m in set(q)]) for q in _QUAD])
+# When the modes are four conjugate pairs in LAPACK's order (0,1), (2,3), ..., the term of a multiset's
+# conjugate is the conjugate term: keep one of each such couple with weight x2 (the real part is what counts).
+_CONJ = (1, 0, 3, 2, 5, 4, 7, 6)
+_HALF = [(i, 1.0 if q == c else 2.0) for i, q in enumerate(_QUAD) if q <= (c := tuple(sorted(_CONJ[m] for m in q)))]
+_HALF_I = np.array([i for i, _ in _HALF])
+_HALF_W = _QUAD_W[_HALF_I] * np.array([f for _, f in _HALF])
 
 
 def _exp_integral(S: np.ndarray, expST: np.ndarray, T: float) -> np.ndarray:
@@ -78,23 +84,33 @@ def _quad(r: np.ndarray, kernel: np.ndarray) -> np.ndarray:
     return np.einsum("ni,nij,nj->n", r, kernel, r).real
 
 
-def _peak(r: np.ndarray, mu: np.ndarray, n_samples: int) -> np.ndarray:
-    """``max_k |Re sum_i r_i mu_i^k|`` over ``k < n_samples``, stopping on the envelope bound."""
+def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarray:
+    """``max_k |Re sum_i r_i exp(lam_i k dt)|`` over ``k < n_samples``, stopping on the envelope bound.
+
+    The signal is real, so each conjugate pair counts once with weight 2 (LAPACK returns pairs with the
+    positive imaginary part first, real eigenvalues with imaginary part exactly 0).
+    """
     n = r.shape[0]
-    peak = np.zeros(n)
-    # mu^j for one block, by repeated squaring of the step (exact up to rounding, no per-sample exp).
-    P = np.empty(mu.shape + (_BLOCK,), dtype=complex)
+    weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
+    order = np.argsort(-weight, axis=1, kind="stable")
+    keep = int((weight > 0).sum(axis=1).max())
+    order = order[:, :keep]
+    r = np.take_along_axis(r * weight, order, axis=1)
+    lam = np.take_along_axis(lam, order, axis=1)
+    # mu^j, j < BLOCK, by doubling: P[j + m] = P[j] mu^m (products, no per-sample exp)
+    P = np.empty(lam.shape + (_BLOCK,), dtype=complex)
     P[..., 0] = 1.0
+    step = np.exp(lam * dt)
     filled = 1
-    step = mu.copy()
     while filled < _BLOCK:
         m = min(filled, _BLOCK - filled)
         P[..., filled : filled + m] = P[..., :m] * step[..., None]
         filled += m
         step = step * step
-    mu_block = P[..., -1] * mu
-    P_real = np.concatenate([P.real, -P.imag], axis=1)  # (n, 16, BLOCK): Re(w P) = [Re w, Im w] @ this
-    w = r.astype(complex)
+    P_real = np.concatenate([P.real, -P.imag], axis=1)  # Re(w P) = [Re w, Im w] @ P_real
+    mu_block = np.exp(lam * (dt * _BLOCK))
+    peak = np.zeros(n)
+    w = r
     active = np.arange(n)
     k0 = 0
     while active.size and k0 < n_samples:
@@ -159,6 +175,7 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[
     h = params.h if h is None else float(h)
     T = params.T
     lam, v, alpha, cond = _modes(params, X, h)
+    n = lam.shape[0]
     acc = alpha * lam * lam
     r_at = acc * v[..., IT]  # modal coefficients of each output: y(t) = sum_i r_i exp(lam_i t)
     r_as = acc * v[..., IS]
@@ -179,16 +196,20 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[
     }
     # samples run to t = T, so sum_k exp(S k dt) has K = n_steps + 1 terms: exp(S K dt) = exp(S T) mu_i mu_j
     ms = _quad(r_at, _sum_exp(S2, eT2 * mu[:, :, None] * mu[:, None, :], params.dt, n_samples)) / n_samples
-    peak = _peak(r_at, mu, n_samples)
+    peak = _peak(r_at, lam, params.dt, n_samples)
     out["CF"] = peak / np.sqrt(ms)
     # int a^4: pairs first (36), then products of two pairs (330 multisets).
     r2 = r_at[:, _PAIR_I] * r_at[:, _PAIR_J]
     e2 = eT[:, _PAIR_I] * eT[:, _PAIR_J]
     s2 = lam[:, _PAIR_I] + lam[:, _PAIR_J]
-    S4 = s2[:, _QUAD_U] + s2[:, _QUAD_V]
-    E4 = _exp_integral(S4, e2[:, _QUAD_U] * e2[:, _QUAD_V], T)
-    a4 = (r2[:, _QUAD_U] * r2[:, _QUAD_V] * E4) @ _QUAD_W
-    out["VDV"] = np.maximum(a4.real, 0.0) ** 0.25
+    paired = np.all(lam.imag[:, 0::2] > 0, axis=1) & np.all(lam[:, 1::2] == lam[:, 0::2].conj(), axis=1)
+    a4 = np.empty(n)
+    for rows, terms, weights in ((paired, _HALF_I, _HALF_W), (~paired, slice(None), _QUAD_W)):
+        if rows.any():
+            U, V = _QUAD_U[terms], _QUAD_V[terms]
+            E4 = _exp_integral(s2[rows][:, U] + s2[rows][:, V], e2[rows][:, U] * e2[rows][:, V], T)
+            a4[rows] = ((r2[rows][:, U] * r2[rows][:, V] * E4) @ weights).real
+    out["VDV"] = np.maximum(a4, 0.0) ** 0.25
 
     bad = np.flatnonzero(~(cond.max(axis=1) < COND_LIMIT))
     if bad.size:
