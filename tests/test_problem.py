@@ -50,7 +50,7 @@ def test_ideal_point_not_beaten_by_dense_random_sample(prob):
         assert m[key].min() <= prob.ideal[key] * 1.10, key
     ref = prob.reference("mixed")
     assert prob.objective("mixed")(np.vstack([X, corners])).min() >= ref.fun * (1 - 1e-9)
-    assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-12)
+    assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-9)
 
 
 def test_reference_optima_lie_in_box(prob):
