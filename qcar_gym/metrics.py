@@ -35,8 +35,12 @@ def crest_factor(a: np.ndarray) -> np.ndarray:
 
 def response_metrics(resp: Response, dt: float) -> dict[str, np.ndarray]:
     """All metrics of :data:`METRICS` for a sampled response, each an ``(n,)`` array."""
-    a_t, a_s = resp.a_t, resp.a_s
-    sd, td = resp.suspension_deflection, resp.tyre_deflection
+    return output_metrics(resp.a_t, resp.a_s, resp.suspension_deflection, resp.tyre_deflection, dt)
+
+
+def output_metrics(a_t: np.ndarray, a_s: np.ndarray, sd: np.ndarray, td: np.ndarray, dt: float
+                   ) -> dict[str, np.ndarray]:
+    """Metrics from sampled head and sprung accelerations, suspension and tyre deflections ``(n, samples)``."""
     return {
         "HA": 0.5 * trapezoid(a_t**2, dt),
         "CF": crest_factor(a_t),

@@ -17,10 +17,11 @@ from typing import Callable
 
 import numpy as np
 
-from .metrics import METRICS, MIXED_TERMS, mixed_objective, response_metrics
+from .metrics import METRICS, MIXED_TERMS, mixed_objective
 from .model import as_designs
 from .params import DESIGN_NAMES, Params, make_params
 from .reference import SOLVER_VERSION, ReferenceResult, reference_minimum
+from .road_metrics import road_metrics
 from .roads import Road, StepRoad, make_road
 from .simulate import simulate
 from .step_metrics import step_metrics
@@ -90,7 +91,7 @@ class Problem:
         X = as_designs(X, self.params)
         if self._z_r is None:
             return step_metrics(self.params, X, self.road.h)
-        return response_metrics(simulate(self.params, X, self._z_r), self.params.dt)
+        return road_metrics(self.params, X, self._z_r)
 
     def evaluate(self, X) -> dict[str, np.ndarray]:
         """Every metric and ``J_mixed`` for designs ``X`` (physical units), each an ``(n,)`` array.

@@ -23,7 +23,8 @@ from math import factorial
 import numpy as np
 
 from .metrics import METRICS, response_metrics
-from .model import IS, IT, IU, mass_stiffness_damping, state_space
+from .model import IS, IT, IU
+from .modes import modes
 from .params import Params
 from .roads import StepRoad
 from .simulate import simulate
@@ -137,45 +138,16 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None) -> dict[
     return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
 
-def _modes(params: Params, X: np.ndarray, h: float):
-    """Eigenvalues ``lam`` (n, 8), mode shapes ``v`` (n, 8, 4) of the displacements, step amplitudes ``alpha``
-    (n, 8) and each eigenvalue's condition number (n, 8).
-
-    ``M z'' + C z' + K z = 0`` with symmetric tridiagonal ``K, C`` and diagonal ``M``: the eigenvalues come from
-    the 8x8 first-order form; each mode shape solves the tridiagonal ``Q(lam) v = 0``,
-    ``Q = lam^2 M + lam C + K``, by forward substitution from the thorax. The left eigenvector of the first-order
-    form is ``[-K v / lam, M v]``, so with ``z(0) = z0``, ``z'(0) = 0`` the modal amplitude is
-    ``alpha = v^T (lam M + C) z0 / v^T (2 lam M + C) v`` (no matrix inverse).
-    """
-    Mv, K, C = mass_stiffness_damping(params, X)
-    A, _ = state_space(params, X)
-    lam = np.linalg.eigvals(A)  # (n, 8)
-    L = lam[:, :, None, None]
-    Q = L * L * np.diag(Mv) + L * C[:, None] + K[:, None]  # (n, 8, 4, 4)
-    v = np.empty(lam.shape + (4,), dtype=complex)
-    v[..., 0] = 1.0
-    v[..., 1] = -Q[..., 0, 0] / Q[..., 0, 1]
-    v[..., 2] = -(Q[..., 1, 0] + Q[..., 1, 1] * v[..., 1]) / Q[..., 1, 2]
-    v[..., 3] = -(Q[..., 2, 1] * v[..., 1] + Q[..., 2, 2] * v[..., 2]) / Q[..., 2, 3]
-    v /= np.sqrt(np.sum(np.abs(v) ** 2, axis=-1, keepdims=True))
-    Mz = Mv * v  # M v (n, 8, 4)
-    Cv = np.einsum("nij,nmj->nmi", C, v)
-    Kv = np.einsum("nij,nmj->nmi", K, v)
-    den = np.sum(v * (2.0 * lam[..., None] * Mz + Cv), axis=-1)  # v^T (2 lam M + C) v (no conjugate)
-    # z0 = -h (1,1,1,1); C 1 = 0 (no damper to ground), so v^T (lam M + C) z0 = -h lam v^T M 1.
-    alpha = -h * lam * Mz.sum(axis=-1) / den
-    # Eigenvalue condition number ||x|| ||y|| / |y^T x| of the first-order form, x = [v, lam v].
-    nx = np.sqrt(1.0 + np.abs(lam) ** 2)
-    ny = np.sqrt(np.sum(np.abs(Kv / lam[..., None]) ** 2 + np.abs(Mz) ** 2, axis=-1))
-    cond = nx * ny / np.abs(den)
-    return lam, v, alpha, cond
-
-
 def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[str, np.ndarray]:
     h = params.h if h is None else float(h)
     T = params.T
-    lam, v, alpha, cond = _modes(params, X, h)
+    md = modes(params, X)
+    lam, v, cond = md.lam, md.v, md.cond
     n = lam.shape[0]
+    # Step at t = 0 from rest: the deviation from the new equilibrium starts at z0 = -h (1,1,1,1), z0' = 0,
+    # whose amplitude on mode i is y^T x0 / den = -(K v)^T z0 / lam / den; K 1 = (0,0,0,k_y) (only the tyre
+    # is grounded), so it is h k_y v_u / (lam den).
+    alpha = h * params.k_y * v[..., IU] / (lam * md.den)
     acc = alpha * lam * lam
     r_at = acc * v[..., IT]  # modal coefficients of each output: y(t) = sum_i r_i exp(lam_i t)
     r_as = acc * v[..., IS]

@@ -88,6 +88,21 @@ def test_closed_form_matches_sampled_response(paper):
         np.testing.assert_allclose(fast[k], slow[k], rtol=1e-6, err_msg=k)
 
 
+@pytest.mark.parametrize("road", [BumpRoad(height=0.04, length=1.0, speed=8.0),
+                                  ISO8608Road(road_class="E", speed=25.0, seed=11), StepRoad()])
+def test_modal_road_metrics_match_sampled_response(paper, road):
+    """The modal recursion (non-step roads) against the 8x8 discretisation: two exact methods."""
+    from qcar_gym.road_metrics import road_metrics
+
+    p = paper.replace(T=2.0)
+    X = random_designs(p, 11, seed=12)  # crosses a chunk boundary
+    z_r = road.profile(p.t, p.h)
+    fast = road_metrics(p, X, z_r)
+    slow = response_metrics(simulate(p, X, z_r), p.dt)
+    for k in METRICS:
+        np.testing.assert_allclose(fast[k], slow[k], rtol=1e-8, err_msg=k)
+
+
 def test_static_equilibrium_all_masses_settle_at_h(paper):
     X = random_designs(paper, 5, seed=4)
     A, B = state_space(paper, X)
@@ -181,7 +196,7 @@ def test_problem_on_other_roads_uses_their_response():
     assert resp.z_r.max() == pytest.approx(0.03, rel=1e-3)
     ref = response_metrics(resp, prob.params.dt)
     for k in METRICS:
-        assert m[k][0] == pytest.approx(ref[k][0], rel=1e-12)
+        assert m[k][0] == pytest.approx(ref[k][0], rel=1e-8)
 
 
 # ---- errors --------------------------------------------------------------------------------------------------

@@ -1,0 +1,57 @@
+"""Modal decomposition of the model, batched: eigenvalues, mode shapes and their left-eigenvector scaling.
+
+``M z'' + C z' + K z = f`` with diagonal ``M`` and symmetric tridiagonal ``K, C`` (a chain of links). The
+eigenvalues come from the 8x8 first-order form (batched LAPACK, no eigenvectors); each mode shape ``v`` solves
+the tridiagonal ``Q(lam) v = 0``, ``Q = lam^2 M + lam C + K``, by forward substitution from the thorax. The
+first-order eigenvector is ``x = [v, lam v]`` and, as ``K, C`` are symmetric, the left one is
+``y = [-K v / lam, M v]`` with ``y^T x = v^T (2 lam M + C) v`` (``den``). So modal amplitudes need no matrix
+inverse: a state ``x0 = [z0, w0]`` has amplitude ``(y^T x0) / den`` on mode ``i``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import mass_stiffness_damping, state_space
+from .params import Params
+
+
+@dataclass(frozen=True)
+class Modes:
+    """``lam`` (n, 8) eigenvalues, ``v`` (n, 8, 4) mode shapes (unit 2-norm), ``Mv``, ``Kv`` (n, 8, 4) the
+    products ``M v`` and ``K v``, ``den`` (n, 8) ``= y^T x`` and ``cond`` (n, 8) each eigenvalue's condition
+    number ``||x|| ||y|| / |y^T x|``."""
+
+    lam: np.ndarray
+    v: np.ndarray
+    Mv: np.ndarray
+    Kv: np.ndarray
+    den: np.ndarray
+    cond: np.ndarray
+
+
+def modes(params: Params, X: np.ndarray) -> Modes:
+    """Modal decomposition of designs ``X`` ``(n, 4)`` (validated)."""
+    Mdiag, K, C = mass_stiffness_damping(params, X)
+    A, _ = state_space(params, X)
+    lam = np.linalg.eigvals(A)  # (n, 8)
+    L = lam[:, :, None, None]
+    Q = L * L * np.diag(Mdiag) + L * C[:, None] + K[:, None]  # (n, 8, 4, 4)
+    v = np.empty(lam.shape + (4,), dtype=complex)
+    v[..., 0] = 1.0
+    v[..., 1] = -Q[..., 0, 0] / Q[..., 0, 1]
+    v[..., 2] = -(Q[..., 1, 0] + Q[..., 1, 1] * v[..., 1]) / Q[..., 1, 2]
+    v[..., 3] = -(Q[..., 2, 1] * v[..., 1] + Q[..., 2, 2] * v[..., 2]) / Q[..., 2, 3]
+    v /= np.sqrt(np.sum(np.abs(v) ** 2, axis=-1, keepdims=True))
+    Mv = Mdiag * v
+    Cv = np.einsum("nij,nmj->nmi", C, v)
+    Kv = np.einsum("nij,nmj->nmi", K, v)
+    den = np.sum(v * (2.0 * lam[..., None] * Mv + Cv), axis=-1)  # v^T (2 lam M + C) v (no conjugate)
+    nx = np.sqrt(1.0 + np.abs(lam) ** 2)
+    ny = np.sqrt(np.sum(np.abs(Kv / lam[..., None]) ** 2 + np.abs(Mv) ** 2, axis=-1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = nx * ny / np.abs(den)
+    cond = np.where(np.isfinite(cond), cond, np.inf)
+    return Modes(lam=lam, v=v, Mv=Mv, Kv=Kv, den=den, cond=cond)

@@ -1,0 +1,107 @@
+"""Metrics of the response to any sampled road, in modal coordinates: the fast path for non-step roads.
+
+Each mode obeys ``xi' = lam xi + b u`` with ``b = k_y v_u / den`` (see :mod:`qcar_gym.modes`). With the road
+linear between samples (first-order hold) the exact recursion is
+``xi_{k+1} = mu xi_k + b dt ((phi1 - phi2) u_k + phi2 u_{k+1})``, ``mu = exp(lam dt)``,
+``phi1(z) = (e^z - 1) / z``, ``phi2(z) = (e^z - 1 - z) / z^2``, ``z = lam dt``: the same samples as
+:func:`qcar_gym.simulate.simulate`, computed as blocked scalar recursions (vectorised over designs, modes and
+blocks) instead of an 8x8 matrix product per step. Outputs: ``z = Re sum_i v_i xi_i`` and
+``z'' = Re sum_i lam_i^2 v_i xi_i + B u``. Designs with an ill-conditioned eigenvalue use ``simulate``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .metrics import output_metrics, response_metrics
+from .model import IS, IT, IU
+from .modes import modes
+from .params import Params
+from .simulate import simulate
+
+COND_LIMIT = 1e6
+_CHUNK = 8  # designs per chunk: small arrays stay in cache (measured faster than 64)
+_BLOCK = 64  # samples per block of the recursion
+
+
+def _phi12(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``phi1 = (e^z - 1)/z`` and ``phi2 = (e^z - 1 - z)/z^2``, by Taylor series where ``|z|`` is small."""
+    small = np.abs(z) < 0.1
+    zs = np.where(small, 1.0, z)
+    em1 = np.expm1(zs)
+    phi1 = em1 / zs
+    phi2 = (em1 - zs) / (zs * zs)
+    # series: phi1 = sum z^k/(k+1)!, phi2 = sum z^k/(k+2)!; 12 terms reach 1e-16 at |z| = 0.1
+    t1 = np.zeros_like(z)
+    t2 = np.zeros_like(z)
+    fact1, fact2, zk = 1.0, 2.0, np.ones_like(z)
+    for k in range(12):
+        t1 = t1 + zk / fact1
+        t2 = t2 + zk / fact2
+        zk = zk * z
+        fact1 *= k + 2
+        fact2 *= k + 3
+    return np.where(small, t1, phi1), np.where(small, t2, phi2)
+
+
+def _recursion(mu: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``xi_k = mu xi_{k-1} + w_k``, ``xi_{-1} = 0``, along the last axis; ``mu`` (..., ), ``w`` (..., K)."""
+    K = w.shape[-1]
+    nb = -(-K // _BLOCK)
+    wp = np.zeros(w.shape[:-1] + (nb * _BLOCK,), dtype=complex)
+    wp[..., :K] = w
+    wb = wp.reshape(w.shape[:-1] + (nb, _BLOCK))
+    # within each block, from zero (all blocks at once)
+    local = np.empty_like(wb)
+    local[..., 0] = wb[..., 0]
+    m = mu[..., None]
+    for j in range(1, _BLOCK):
+        local[..., j] = m * local[..., j - 1] + wb[..., j]
+    # carry the state across blocks
+    muB = mu**_BLOCK
+    carry = np.zeros(w.shape[:-1] + (nb,), dtype=complex)  # state at the end of the previous block
+    for b in range(1, nb):
+        carry[..., b] = muB * carry[..., b - 1] + local[..., b - 1, -1]
+    powers = mu[..., None] ** np.arange(1, _BLOCK + 1)  # mu^(j+1)
+    xi = local + carry[..., None] * powers[..., None, :]
+    return xi.reshape(w.shape[:-1] + (nb * _BLOCK,))[..., :K]
+
+
+def _chunk_outputs(params: Params, X: np.ndarray, z_r: np.ndarray):
+    md = modes(params, X)
+    lam, v = md.lam, md.v
+    dt = params.dt
+    b = params.k_y * v[..., IU] / md.den  # modal input gain (n, 8)
+    z = lam * dt
+    phi1, phi2 = _phi12(z)
+    beta0 = b * dt * (phi1 - phi2)
+    beta1 = b * dt * phi2
+    w = np.zeros(lam.shape + (z_r.size,), dtype=complex)
+    w[..., 1:] = beta0[..., None] * z_r[:-1] + beta1[..., None] * z_r[1:]
+    xi = _recursion(np.exp(z), w)  # (n, 8, K)
+    lam2 = lam * lam
+    coef = np.stack([lam2 * v[..., IT], lam2 * v[..., IS], v[..., IS] - v[..., IU], v[..., IU]], axis=1)
+    y = np.einsum("nom,nmk->nok", coef, xi).real  # (n, 4 outputs, K)
+    y[:, 3] -= z_r  # tyre deflection z_u - z_r
+    # acceleration feed-through B u is on the unsprung mass only: a_t and a_s have none
+    return y, md.cond.max(axis=1)
+
+
+def road_metrics(params: Params, X: np.ndarray, z_r: np.ndarray) -> dict[str, np.ndarray]:
+    """Metrics ``HA, CF, SD, TD, SMA, VDV`` for validated designs ``X`` ``(n, 4)`` on road samples ``z_r``."""
+    X = np.atleast_2d(X)
+    z_r = np.asarray(z_r, dtype=float)
+    if z_r.shape != params.t.shape:
+        raise ValueError(f"z_r must have one value per sample, shape {params.t.shape}, got {z_r.shape}")
+    parts = []
+    for i in range(0, X.shape[0], _CHUNK):
+        Xc = X[i : i + _CHUNK]
+        y, cond = _chunk_outputs(params, Xc, z_r)
+        out = output_metrics(y[:, 0], y[:, 1], y[:, 2], y[:, 3], params.dt)
+        bad = np.flatnonzero(~(cond < COND_LIMIT))
+        if bad.size:
+            slow = response_metrics(simulate(params, Xc[bad], z_r), params.dt)
+            for key in out:
+                out[key][bad] = slow[key]
+        parts.append(out)
+    return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
