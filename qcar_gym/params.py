@@ -22,7 +22,8 @@ _K_C_RANGE = (2_500.0, 20_000.0)
 _C_C_RANGE = (131.59, 1_649.3)
 
 
-def _check_positive(name: str, value: float) -> float:
+def positive_finite(name: str, value: float) -> float:
+    """``value`` as a float, or ``ValueError`` naming ``name`` unless it is finite and > 0."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -72,7 +73,7 @@ class Params:
 
     def __post_init__(self) -> None:
         for f in ("m", "m_s", "m_u", "k_y", "c_t", "k_t", "k_s_classic", "c_s_classic", "h", "T", "dt"):
-            object.__setattr__(self, f, _check_positive(f, getattr(self, f)))
+            object.__setattr__(self, f, positive_finite(f, getattr(self, f)))
         ratio = self.T / self.dt
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
             raise ValueError(f"dt must divide T into an integer number of steps, got T={self.T!r}, dt={self.dt!r}")

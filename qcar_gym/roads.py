@@ -12,25 +12,16 @@ random road it is the profile sampled every ``dt`` (a 1 ms grid at road speeds r
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .params import positive_finite as _positive
 
 # ISO 8608:2016 Table: geometric mean of G_d(n0) for each class [m^3], n0 = 0.1 cycles/m.
 ISO8608_GD0: dict[str, float] = {
     c: 16e-6 * 4.0**i for i, c in enumerate("ABCDEFGH")
 }
-
-
-def _positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} must be a positive finite number, got {v!r}")
-    return v
 
 
 @dataclass(frozen=True)
