@@ -1,0 +1,62 @@
+"""``optimizers.minimize``: the one entry point every caller uses."""
+
+from __future__ import annotations
+
+import numbers
+from collections.abc import Callable
+
+import numpy as np
+
+from .box import as_bounds
+from .budget import BudgetedObjective, BudgetExhausted, Callback
+from .registry import get_optimizer, make_options
+from .result import OptimizeResult
+from .seeding import as_generator
+
+
+def minimize(name: str, f: Callable[[np.ndarray], np.ndarray], bounds, *, budget: int, seed,
+             callback: Callback | None = None, **options) -> OptimizeResult:
+    """Minimise a batched objective over a box with a registered method.
+
+    Parameters
+    ----------
+    name : str
+        A name from :func:`optimizers.available` (``"cmaes"``, ``"de"``, ``"ga"``, ``"random"``, ``"rl"``).
+    f : callable
+        ``f(X) -> (n,)`` for ``X`` of shape ``(n, d)``, finite values.
+    bounds : array_like (d, 2)
+        The box ``[low, high]`` per coordinate. No evaluation ever falls outside it.
+    budget : int
+        Maximum number of evaluations (``>= 1``); never exceeded.
+    seed : int or numpy.random.Generator
+        The only source of randomness; converted once. Same seed, same history.
+    callback : callable, optional
+        ``callback(progress)`` with an :class:`~optimizers.budget.Progress` after every evaluated batch;
+        returning ``True`` stops the run.
+    **options
+        The method's options (see each method's docstring); unknown ones raise ``ValueError``.
+
+    Returns
+    -------
+    OptimizeResult
+        ``x``, ``fun``, ``nfev``, ``history`` (``X``, ``f``, ``best``), ``message``, ``name``, ``seed``.
+    """
+    cls = get_optimizer(name)
+    opts = make_options(cls, options)
+    box = as_bounds(bounds)
+    if not callable(f):
+        raise ValueError(f"f={f!r} is not callable; allowed: a function (n, d) -> (n,)")
+    if not isinstance(budget, numbers.Integral) or isinstance(budget, bool) or budget < 1:
+        raise ValueError(f"budget={budget!r}; allowed: an int >= 1")
+    rng = as_generator(seed)
+    objective = BudgetedObjective(f, box, int(budget), callback)
+    optimizer = cls(box, int(budget), rng, opts)
+    try:
+        returned = optimizer.run(objective)
+        message = objective.stop_reason or returned or "method stopped before the budget"
+    except BudgetExhausted as stop:
+        message = stop.reason
+    if objective.nfev == 0:
+        raise RuntimeError(f"optimizer {name!r} stopped without evaluating anything")
+    return OptimizeResult(x=objective.best_x.copy(), fun=objective.best_f, nfev=objective.nfev,
+                          history=objective.history(), message=message, name=name, seed=seed)

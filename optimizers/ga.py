@@ -1,0 +1,130 @@
+"""``ga``: Goldberg's simple genetic algorithm, as the paper (Gündoğdu 2007) used it."""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+
+import numpy as np
+
+from .base import Optimizer
+from .ga_operators import (
+    MAX_BITS,
+    bit_flip_mutation,
+    decode,
+    minimisation_fitness,
+    roulette_select,
+    single_point_crossover,
+)
+from .registry import register
+
+#: Presets. ``paper``: PROBLEM.md's reading of the paper (30 bits/parameter, P_c 0.1, P_m 0.02; its population
+#: size is lost, Goldberg's 30 is used). ``goldberg``: Goldberg's (1989) SGA example (population 30,
+#: string length 30, P_c 0.6, P_m 0.0333).
+GA_PRESETS: dict[str, dict] = {
+    "paper": {"population": 30, "bits": 30, "p_crossover": 0.1, "p_mutation": 0.02},
+    "goldberg": {"population": 30, "bits": 30, "p_crossover": 0.6, "p_mutation": 0.0333},
+}
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class GAOptions:
+    """Options of ``ga``; ``None`` fields take the preset's value.
+
+    Attributes
+    ----------
+    preset : str
+        ``"paper"`` (default) or ``"goldberg"``, see :data:`GA_PRESETS`.
+    population : int
+        Population size (even or odd, >= 2).
+    bits : int
+        Bits per parameter (1 .. 52).
+    p_crossover, p_mutation : float
+        Crossover probability per pair and flip probability per bit, in [0, 1].
+    elitism : int
+        Best individuals copied unchanged (and not re-evaluated) into the next generation; 0 (default) is
+        Goldberg's simple GA.
+    fitness_offset : float
+        ``offset`` of :func:`~optimizers.ga_operators.minimisation_fitness` (default 0.01: the worst individual
+        keeps a 1 %-of-spread slice of the wheel).
+    """
+
+    preset: str = "paper"
+    population: int | None = None
+    bits: int | None = None
+    p_crossover: float | None = None
+    p_mutation: float | None = None
+    elitism: int = 0
+    fitness_offset: float = 0.01
+
+    def __post_init__(self):
+        if self.preset not in GA_PRESETS:
+            raise ValueError(f"preset={self.preset!r}; allowed: {list(GA_PRESETS)}")
+        for key, value in GA_PRESETS[self.preset].items():
+            if getattr(self, key) is None:
+                object.__setattr__(self, key, value)
+        if not _is_int(self.population) or self.population < 2:
+            raise ValueError(f"population={self.population!r}; allowed: an int >= 2")
+        if not _is_int(self.bits) or not 1 <= self.bits <= MAX_BITS:
+            raise ValueError(f"bits={self.bits!r}; allowed: an int in 1 .. {MAX_BITS}")
+        for key in ("p_crossover", "p_mutation"):
+            v = getattr(self, key)
+            if not isinstance(v, numbers.Real) or isinstance(v, bool) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"{key}={v!r}; allowed: a probability in [0, 1]")
+        if not _is_int(self.elitism) or not 0 <= self.elitism < self.population:
+            raise ValueError(f"elitism={self.elitism!r}; allowed: an int in 0 .. population-1 "
+                             f"({self.population - 1})")
+        if not isinstance(self.fitness_offset, numbers.Real) or not 0.0 <= self.fitness_offset < np.inf \
+                or isinstance(self.fitness_offset, bool):
+            raise ValueError(f"fitness_offset={self.fitness_offset!r}; allowed: a finite float >= 0")
+
+
+@register("ga")
+class GeneticAlgorithm(Optimizer):
+    """Goldberg's (1989) simple GA on binary strings, as used by Gündoğdu (2007).
+
+    Each parameter is a ``bits``-bit plain binary gene decoded onto ``2**bits`` equally spaced levels of its
+    interval (both bounds included). Generation loop: evaluate, fitness for minimisation
+    ``g = f_max - f + offset * (f_max - f_min)`` (Goldberg's ``C_max - f`` with ``C_max`` the population's
+    worst; all-equal populations select uniformly), roulette-wheel selection of parents, single-point
+    crossover of consecutive pairs with probability ``p_crossover``, bit-flip mutation with probability
+    ``p_mutation`` per bit, optional elitism. The initial population is uniform random bits.
+
+    Defaults: preset ``"paper"`` = 30 bits/parameter, P_c 0.1, P_m 0.02 (PROBLEM.md's reading of the paper),
+    population 30 (lost in the paper; Goldberg's SGA value). Preset ``"goldberg"``: population 30,
+    P_c 0.6, P_m 0.0333 (Goldberg 1989's SGA example). Explicit options override the preset.
+    """
+
+    Options = GAOptions
+
+    def __init__(self, bounds, budget, rng, options):
+        super().__init__(bounds, budget, rng, options)
+        o = options
+        self._length = self.dim * o.bits
+        self._pop = rng.integers(0, 2, size=(o.population, self._length), dtype=np.uint8)
+        self._f = np.full(o.population, np.nan)
+        self._n_kept = 0  # leading individuals (elites) whose value is known and not re-evaluated
+        self.generation = 0
+
+    def ask(self) -> np.ndarray:
+        return decode(self._pop[self._n_kept:], self.bounds, self.options.bits)
+
+    def tell(self, X: np.ndarray, f: np.ndarray) -> None:
+        o = self.options
+        self._f[self._n_kept:] = f
+        order = np.argsort(self._f, kind="stable")
+        elites = self._pop[order[: o.elitism]]
+        elite_f = self._f[order[: o.elitism]]
+        n_children = o.population - o.elitism
+        fitness = minimisation_fitness(self._f, o.fitness_offset)
+        parents = self._pop[roulette_select(fitness, n_children, self.rng)]
+        children = bit_flip_mutation(single_point_crossover(parents, o.p_crossover, self.rng),
+                                     o.p_mutation, self.rng)
+        self._pop = np.concatenate([elites, children])
+        self._f = np.concatenate([elite_f, np.full(n_children, np.nan)])
+        self._n_kept = o.elitism
+        self.generation += 1

@@ -1,0 +1,294 @@
+"""Behaviour of every registered optimiser through ``optimizers.minimize`` (budget, box, seed, convergence)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import optimizers
+from optimizers.budget import BudgetedObjective, BudgetExhausted, OutsideBoxError
+
+NAMES = optimizers.available()
+#: Small, fast settings per method for the generic property tests (the defaults are tested below).
+FAST = {"rl": {"n_envs": 8, "n_steps": 4}}
+
+
+def fast(name):
+    return dict(FAST.get(name, {}))
+
+
+#: A box with mixed scales and signs, so mapping bugs show.
+BOX = np.array([[0.0, 1.0], [-1e3, 2e3], [5.0, 6.0], [1e-3, 2e-3]])
+CENTRE = np.array([1.5, -2.0, 3.0, -0.5])
+SPHERE_BOX = np.array([[-5.0, 5.0]] * 4)
+
+
+def sphere(X):
+    return np.sum((X - CENTRE) ** 2, axis=1)
+
+
+class Recorder:
+    """Objective that records every design it is called with (independent of the optimiser's history)."""
+
+    def __init__(self, bounds):
+        self.bounds = np.asarray(bounds, float)
+        self.calls = []
+
+    def __call__(self, X):
+        self.calls.append(np.array(X, copy=True))
+        U = (X - self.bounds[:, 0]) / (self.bounds[:, 1] - self.bounds[:, 0])
+        return np.sum((U - 0.3) ** 2, axis=1)
+
+    @property
+    def X(self):
+        return np.concatenate(self.calls)
+
+
+def test_available_lists_the_five_methods():
+    assert set(NAMES) >= {"ga", "cmaes", "de", "random"}
+    assert list(NAMES) == sorted(NAMES)
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("budget", [1, 37, 203])
+def test_budget_respected_exactly_and_inside_box(name, budget):
+    f = Recorder(BOX)
+    res = optimizers.minimize(name, f, BOX, budget=budget, seed=3, **fast(name))
+    seen = f.X
+    assert seen.shape[0] == res.nfev == len(res.history) == budget
+    assert np.all(seen >= BOX[:, 0]) and np.all(seen <= BOX[:, 1])
+    np.testing.assert_array_equal(res.history.X, seen)  # history holds every evaluation, in order
+    np.testing.assert_array_equal(res.history.f, f(seen))
+    np.testing.assert_array_equal(res.history.best, np.minimum.accumulate(res.history.f))
+    i = int(np.argmin(res.history.f))
+    assert res.fun == res.history.f[i] and np.array_equal(res.x, res.history.X[i])
+    assert res.name == name and res.seed == 3
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_same_seed_same_history_and_generator_seed(name):
+    runs = [optimizers.minimize(name, sphere, SPHERE_BOX, budget=120, seed=s, **fast(name))
+            for s in (7, 7, np.random.default_rng(7), 8)]
+    for r in runs[1:3]:
+        np.testing.assert_array_equal(r.history.X, runs[0].history.X)
+        np.testing.assert_array_equal(r.history.f, runs[0].history.f)
+    assert not np.array_equal(runs[3].history.X, runs[0].history.X)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_no_global_random_state_used(name):
+    state = np.random.get_state()
+    a = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
+    np.random.seed(12345)  # a different global state must not change the run
+    b = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
+    np.testing.assert_array_equal(a.history.X, b.history.X)
+    np.random.set_state(state)
+
+
+def _median_best(name, budget, seeds, **opts):
+    return float(np.median([optimizers.minimize(name, sphere, SPHERE_BOX, budget=budget, seed=s, **opts).fun
+                            for s in seeds]))
+
+
+@pytest.fixture(scope="module")
+def random_floor():
+    """Median best value of random search on the sphere at budget 1000 (about 1.3 for this box)."""
+    return _median_best("random", 1000, range(5))
+
+
+@pytest.mark.parametrize("name", ["cmaes", "de"])
+def test_sphere_clear_improvement_over_random(name, random_floor):
+    assert _median_best(name, 1000, range(3)) < 0.05 * random_floor
+
+
+@pytest.mark.parametrize("name, seeds", [("ga", range(3)), ("rl", range(2))])
+def test_ga_and_rl_beat_random_on_sphere(name, seeds, random_floor):
+    assert _median_best(name, 1000, seeds) < 0.5 * random_floor
+
+
+def test_rl_policy_improves_during_training():
+    from optimizers.rl import RLOptions, plan_budget
+    plan = plan_budget(1000, RLOptions())
+    batch = plan.n_envs * plan.n_steps
+    for seed in range(2):
+        f = optimizers.minimize("rl", sphere, SPHERE_BOX, budget=1000, seed=seed).history.f
+        assert np.median(f[plan.train - batch:plan.train]) < 0.2 * np.median(f[:batch])
+
+
+def test_rl_sac_option_respects_budget_and_seed():
+    runs = [optimizers.minimize("rl", sphere, SPHERE_BOX, budget=45, seed=2, algo="sac", n_envs=4)
+            for _ in range(2)]
+    assert runs[0].nfev == 45
+    np.testing.assert_array_equal(runs[0].history.X, runs[1].history.X)
+
+
+def test_callback_sees_progress_and_can_stop():
+    seen = []
+
+    def cb(p):
+        seen.append((p.nfev, p.best_f, p.batch_f.size))
+        return p.nfev >= 20
+
+    res = optimizers.minimize("random", sphere, SPHERE_BOX, budget=100, seed=0, batch=10, callback=cb)
+    assert res.nfev == 20 and res.message == "stopped by callback"
+    assert [s[0] for s in seen] == [10, 20]
+    assert seen[1][1] == res.fun == res.history.f.min()
+
+
+# Errors ---------------------------------------------------------------------------------------------
+def test_unknown_name_lists_available():
+    with pytest.raises(ValueError, match=r"unknown optimizer 'nope'.*cmaes"):
+        optimizers.minimize("nope", sphere, SPHERE_BOX, budget=10, seed=0)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_unknown_option_lists_allowed(name):
+    with pytest.raises(ValueError, match=r"unknown option\(s\) \['bogus'\].*allowed"):
+        optimizers.minimize(name, sphere, SPHERE_BOX, budget=10, seed=0, bogus=1)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"budget": 0}, "budget=0"), ({"budget": 2.5}, "budget=2.5"), ({"budget": True}, "budget=True"),
+    ({"seed": None}, "seed=None"), ({"seed": -1}, "seed=-1"), ({"seed": 1.0}, "seed=1.0"),
+])
+def test_bad_budget_or_seed(kwargs, match):
+    args = {"budget": 10, "seed": 0, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        optimizers.minimize("random", sphere, SPHERE_BOX, **args)
+
+
+@pytest.mark.parametrize("bounds, match", [
+    ([[0, 1, 2]], r"shape \(1, 3\)"), ([[1.0, 0.0]], r"bounds\[0\]"), ([[0, np.inf]], "non-finite"),
+])
+def test_bad_bounds(bounds, match):
+    with pytest.raises(ValueError, match=match):
+        optimizers.minimize("random", lambda X: X[:, 0], bounds, budget=10, seed=0)
+
+
+@pytest.mark.parametrize("name, opts, match", [
+    ("ga", {"preset": "x"}, "preset='x'"), ("ga", {"p_mutation": 1.5}, "p_mutation=1.5"),
+    ("ga", {"bits": 60}, "bits=60"), ("ga", {"elitism": 30}, "elitism=30"),
+    ("cmaes", {"sigma0": 0.0}, "sigma0=0.0"), ("cmaes", {"x0": "left"}, "x0='left'"),
+    ("de", {"strategy": "best9"}, "strategy='best9'"), ("de", {"recombination": 2}, "recombination=2"),
+    ("random", {"batch": 0}, "batch=0"),
+])
+def test_bad_option_values(name, opts, match):
+    with pytest.raises(ValueError, match=match):
+        optimizers.minimize(name, sphere, SPHERE_BOX, budget=10, seed=0, **opts)
+
+
+def test_bad_objective_output_is_reported():
+    with pytest.raises(ValueError, match="shape"):
+        optimizers.minimize("random", lambda X: X, SPHERE_BOX, budget=10, seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        optimizers.minimize("random", lambda X: np.full(len(X), np.nan), SPHERE_BOX, budget=10, seed=0)
+
+
+# The shared wrapper -----------------------------------------------------------------------------------
+def test_wrapper_cuts_the_last_batch_and_refuses_outside_box():
+    f = Recorder(SPHERE_BOX)
+    w = BudgetedObjective(f, SPHERE_BOX, budget=7)
+    assert w(np.zeros((4, 4))).shape == (4,)
+    with pytest.raises(BudgetExhausted):
+        w(np.ones((5, 4)))
+    assert w.nfev == 7 and f.X.shape == (7, 4) and np.all(f.X[4:] == 1.0)
+    with pytest.raises(BudgetExhausted):
+        w(np.ones((1, 4)))
+    assert f.X.shape == (7, 4)
+    w2 = BudgetedObjective(f, SPHERE_BOX, budget=7)
+    with pytest.raises(OutsideBoxError, match=r"x\[2\]=5.5"):
+        w2(np.array([[0.0, 0.0, 5.5, 0.0]]))
+    assert w2.nfev == 0
+
+
+# The paper's J_mixed --------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def paper():
+    import qcar_gym
+    prob = qcar_gym.make_problem("paper")
+    return prob.objective("mixed"), prob.bounds, prob.reference("mixed").fun
+
+
+@pytest.mark.parametrize("name, budget, opts", [("cmaes", 1000, {}), ("de", 3000, {"popsize": 3})])
+def test_reaches_paper_reference_optimum(paper, name, budget, opts):
+    f, bounds, ref = paper
+    res = optimizers.minimize(name, f, bounds, budget=budget, seed=0, **opts)
+    assert res.nfev <= budget
+    assert (res.fun - ref) / ref < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, budget", [("cmaes", 2000), ("de", 12000)])
+def test_reaches_paper_reference_optimum_default_options_many_seeds(paper, name, budget):
+    f, bounds, ref = paper
+    for seed in range(5):
+        res = optimizers.minimize(name, f, bounds, budget=budget, seed=seed)
+        assert (res.fun - ref) / ref < 1e-6, (seed, res.fun)
+
+
+# The RL method's budget split ------------------------------------------------------------------------
+@pytest.mark.parametrize("budget", [1, 2, 3, 17, 100, 500, 2000, 2001])
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_rl_plan_spends_the_budget_exactly(budget, algo):
+    from optimizers.rl import RLOptions, plan_budget
+    plan = plan_budget(budget, RLOptions(algo=algo))
+    assert plan.train + plan.final == budget and plan.final >= 1
+    per = plan.n_envs * plan.n_steps
+    assert plan.train == plan.updates * per
+    if plan.train:
+        assert 2 <= plan.n_envs <= 16 and plan.final <= per  # the rest is less than one more batch (+1)
+
+
+def test_rl_learns_on_the_paper_objective(paper):
+    f, bounds, _ = paper
+    rl = optimizers.minimize("rl", f, bounds, budget=300, seed=0).fun
+    rnd = np.median([optimizers.minimize("random", f, bounds, budget=300, seed=s).fun for s in range(5)])
+    assert rl < 0.5 * rnd
+
+
+# The env as an objective -------------------------------------------------------------------------------
+ENV_ID = "qcar_gym/SeatSuspension-v0"
+
+
+def test_env_objective_matches_the_problem():
+    import qcar_gym
+    from qcar_gym.envs.spaces import action_to_design
+    f, bounds = optimizers.env_objective(ENV_ID)
+    np.testing.assert_array_equal(bounds, [[-1.0, 1.0]] * 4)
+    A = np.random.default_rng(0).uniform(-1, 1, size=(5, 4))
+    prob = qcar_gym.make_problem("paper")
+    expected = prob.objective("mixed")(action_to_design(A.astype(np.float32), prob.bounds, batched=True))
+    np.testing.assert_allclose(f(A), expected, rtol=1e-12)
+    import gymnasium as gym
+    venv = gym.make_vec(ENV_ID, num_envs=3)
+    fv, bv = optimizers.env_objective(venv)
+    np.testing.assert_array_equal(bv, bounds)
+    np.testing.assert_allclose(fv(A), expected, rtol=1e-12)  # 5 rows: a full chunk of 3 and a padded one
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_method_runs_on_the_env(name):
+    res = optimizers.minimize(name, *optimizers.env_objective(ENV_ID), budget=40, seed=0, **fast(name))
+    assert res.nfev == 40 and np.all(np.abs(res.history.X) <= 1.0)
+
+
+def test_env_objective_rejects_multi_step_envs_and_stray_kwargs():
+    import gymnasium as gym
+    from gymnasium import spaces
+
+    class Endless(gym.Env):
+        action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        observation_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(1, np.float32), 0.0, False, False, {}
+
+    f, _ = optimizers.env_objective(Endless())
+    with pytest.raises(ValueError, match="one step"):
+        f(np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="env_kwargs"):
+        optimizers.env_objective(Endless(), objective="HA")
