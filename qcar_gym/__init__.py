@@ -7,6 +7,7 @@ from .metrics import METRICS, MIXED_TERMS, force_frequency_response
 from .params import DESIGN_NAMES, Params, make_params
 from .problem import OBJECTIVES, Problem, make_problem
 from .roads import BumpRoad, ISO8608Road, StepRoad, make_road
+from . import envs as envs  # registers the Gymnasium ids
 
 __version__ = "0.1.0"
 

@@ -83,6 +83,11 @@ class Problem:
 
     @property
     def ideal(self) -> dict[str, float]:
+        return dict(self._ideal)
+
+    @functools.cached_property
+    def _ideal(self) -> dict[str, float]:
+        # computed once per problem (params and road are immutable)
         return {k: self.reference(k).fun for k in MIXED_TERMS}
 
     # Evaluation ---------------------------------------------------------------------------------
@@ -99,7 +104,7 @@ class Problem:
         Raises ``ValueError`` on a wrong shape, non-finite values or a design outside the box.
         """
         m = self.metrics(X)
-        m["J_mixed"] = mixed_objective(m, self.ideal)
+        m["J_mixed"] = mixed_objective(m, self._ideal)
         return m
 
     def response(self, X):
@@ -135,6 +140,10 @@ class Problem:
 
     def fingerprint(self) -> str:
         """Hash of parameters, road and solver version: the cache key."""
+        return self._fingerprint
+
+    @functools.cached_property
+    def _fingerprint(self) -> str:
         payload = json.dumps(
             {"params": self.params.to_dict(), "road": repr(self.road), "solver": SOLVER_VERSION}, sort_keys=True
         )

@@ -1,0 +1,30 @@
+"""Gymnasium environments of qcar-gym; the ONE place where their ids are registered.
+
+Importing :mod:`qcar_gym` registers:
+
+* ``qcar_gym/SeatSuspension-v0`` -- :class:`~qcar_gym.envs.seat_suspension.SeatSuspensionEnv`, with the batched
+  :class:`~qcar_gym.envs.seat_suspension_vector.SeatSuspensionVectorEnv` as its ``vector_entry_point``.
+
+``gymnasium.make("qcar_gym:qcar_gym/SeatSuspension-v0")`` imports the package first, so it needs no prior import.
+The stable-baselines3 adapter lives in :mod:`qcar_gym.envs.sb3` (imported on demand: it pulls in torch).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from .seat_suspension import SeatSuspensionEnv
+from .seat_suspension_vector import SeatSuspensionVectorEnv
+from .spaces import action_to_design, design_to_action
+
+#: Ids registered by this package.
+ENV_IDS: tuple[str, ...] = ("qcar_gym/SeatSuspension-v0",)
+
+if ENV_IDS[0] not in registry:
+    register(
+        id=ENV_IDS[0],
+        entry_point="qcar_gym.envs.seat_suspension:SeatSuspensionEnv",
+        vector_entry_point="qcar_gym.envs.seat_suspension_vector:SeatSuspensionVectorEnv",
+    )
+
+__all__ = ["ENV_IDS", "SeatSuspensionEnv", "SeatSuspensionVectorEnv", "action_to_design", "design_to_action"]

@@ -1,0 +1,163 @@
+"""stable-baselines3 adapter: N one-step design episodes per ``step``, evaluated in ONE batched objective call.
+
+SB3 algorithms take its own :class:`~stable_baselines3.common.vec_env.VecEnv`, not Gymnasium vector envs.
+:class:`DesignVecEnv` is such a ``VecEnv`` over any batched objective ``f(X) -> (n,)`` on a box, with the
+package's action map (:func:`qcar_gym.envs.spaces.action_to_design`):
+
+>>> import qcar_gym
+>>> from qcar_gym.envs.sb3 import DesignVecEnv
+>>> venv = DesignVecEnv.from_problem(qcar_gym.make_problem("paper"), objective="mixed", num_envs=4)
+>>> obs = venv.reset()
+>>> obs.shape
+(4, 12)
+>>> obs, rewards, dones, infos = venv.step(venv.action_space.sample()[None].repeat(4, axis=0))
+>>> dones.tolist(), sorted(infos[0])
+([True, True, True, True], ['TimeLimit.truncated', 'f', 'terminal_observation', 'x'])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices
+
+from ..problem import Problem, objective_key
+from .context import context_observation
+from .spaces import action_space, action_to_design, check_bounds
+
+
+class DesignVecEnv(VecEnv):
+    """SB3 ``VecEnv`` of ``num_envs`` one-step episodes: reward = -f(design of the action).
+
+    Parameters
+    ----------
+    f : callable
+        Batched objective ``f(X) -> (n,)`` for designs ``X`` ``(n, d)`` in PHYSICAL units inside ``bounds``.
+    bounds : array-like (d, 2)
+        The design box; actions ``Box(-1, 1, (d,), float32)`` map onto it affinely
+        (:func:`~qcar_gym.envs.spaces.action_to_design`).
+    num_envs : int
+        Number of parallel episodes per step (>= 1).
+    observation : array-like, 1-D, optional
+        The constant context every env observes (default ``np.zeros(1, float32)``); the observation space is the
+        float32 Box of that shape spanning the finite float32 range.
+    seed : int, optional
+        Seeds the action space's sampler (the only randomness here; :meth:`seed` before a reset does the same).
+
+    Notes
+    -----
+    Every ``step`` evaluates ``f`` once on the ``(num_envs, d)`` mapped actions and returns
+    ``obs`` (the context for all envs), ``rewards = -f`` as float32, ``dones`` all True and
+    ``infos[i] = {"x": design (d,), "f": value, "terminal_observation": context, "TimeLimit.truncated": False}``.
+    Actions outside ``[-1, 1]`` beyond float32 rounding raise ``ValueError`` (SB3's PPO/A2C/SAC/TD3 clip or
+    squash them first). A non-finite or wrongly shaped ``f`` result raises ``ValueError``.
+    """
+
+    render_mode = None  # read by VecEnv.__init__ through get_attr
+
+    def __init__(self, f: Callable[[np.ndarray], np.ndarray], bounds, num_envs: int, *,
+                 observation=None, seed: int | None = None):
+        if not callable(f):
+            raise ValueError(f"f must be a callable f(X) -> (n,), got {f!r}")
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.f = f
+        self.bounds = check_bounds(bounds)
+        obs = np.zeros(1, dtype=np.float32) if observation is None else np.asarray(observation, dtype=np.float32)
+        if obs.ndim != 1 or obs.size == 0 or not np.isfinite(obs).all():
+            raise ValueError(f"observation must be a non-empty finite 1-D array, got {observation!r}")
+        self.context = obs
+        big = np.finfo(np.float32).max
+        obs_space = spaces.Box(low=-big, high=big, shape=obs.shape, dtype=np.float32)
+        super().__init__(int(num_envs), obs_space, action_space(self.bounds.shape[0]))
+        self.action_space.seed(seed)
+        self._actions: np.ndarray | None = None
+        self.closed = False
+
+    @classmethod
+    def from_problem(cls, prob: Problem, objective: str = "mixed", num_envs: int = 1, *,
+                     seed: int | None = None) -> DesignVecEnv:
+        """Adapter for a :class:`~qcar_gym.problem.Problem`: ``f = prob.objective(objective)``, its box and
+        its normalised context (:func:`~qcar_gym.envs.context.context_observation`) as observation."""
+        return cls(prob.objective(objective_key(objective)), prob.bounds, num_envs,
+                   observation=context_observation(prob), seed=seed)
+
+    # VecEnv API -----------------------------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        """Observations ``(num_envs, len(context))``; a seed set by :meth:`seed` reseeds the action sampler."""
+        if self._seeds[0] is not None:
+            self.action_space.seed(self._seeds[0])
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return self._observations()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise ValueError("step_wait() called without step_async(actions)")
+        actions, self._actions = self._actions, None
+        X = action_to_design(actions, self.bounds, batched=True)
+        if X.shape[0] != self.num_envs:
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.bounds.shape[0]}), got {X.shape}")
+        values = np.asarray(self.f(X), dtype=np.float64)
+        if values.shape != (self.num_envs,) or not np.isfinite(values).all():
+            raise ValueError(f"f must return {self.num_envs} finite values, got {values!r}")
+        infos = [{"x": X[i], "f": float(values[i]), "terminal_observation": self.context.copy(),
+                  "TimeLimit.truncated": False} for i in range(self.num_envs)]
+        return self._observations(), (-values).astype(np.float32), np.ones(self.num_envs, dtype=np.bool_), infos
+
+    def close(self) -> None:
+        self.closed = True
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The adapter's attribute, once per index (all sub-envs share one evaluator)."""
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the shared evaluator; only for all sub-envs at once."""
+        if list(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(f"sub-envs share one evaluator: set_attr needs all indices, got {indices!r}")
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list:
+        """Call a method of the shared evaluator once; its result is repeated per index."""
+        result = getattr(self, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def _observations(self) -> np.ndarray:
+        return np.tile(self.context, (self.num_envs, 1))
+
+
+def make_sb3_vec_env(env_id: str = "qcar_gym/SeatSuspension-v0", num_envs: int = 1, *, seed: int | None = None,
+                     **env_kwargs) -> DesignVecEnv:
+    """:class:`DesignVecEnv` for a registered design env built with ``env_kwargs`` (its problem and objective).
+
+    Raises ``ValueError`` for an env that is not a qcar-gym design env, or that draws a random road per episode
+    (pass ``road_kwargs={"seed": s}`` to fix an ISO 8608 road).
+    """
+    from .seat_suspension import SeatSuspensionEnv
+
+    env = gym.make(env_id, **env_kwargs)
+    base = env.unwrapped
+    env.close()
+    if not isinstance(base, SeatSuspensionEnv):
+        raise ValueError(f"env_id must name a qcar-gym design env, got {env_id!r} ({type(base).__name__})")
+    if base.task.draws_road:
+        raise ValueError("the SB3 adapter needs a fixed problem, but this env draws a random ISO 8608 road per "
+                         "episode; pass road_kwargs={'seed': s} to fix the road")
+    return DesignVecEnv.from_problem(base.task.problem_for(None), base.task.objective, num_envs, seed=seed)
+
+
+__all__ = ["DesignVecEnv", "make_sb3_vec_env"]

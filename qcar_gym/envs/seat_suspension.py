@@ -1,0 +1,131 @@
+"""``qcar_gym/SeatSuspension-v0``: design the seat cushion and suspension of a quarter car in one step."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.error import ResetNeeded
+
+from .context import context_space
+from .design_task import DesignTask, info_row
+from .spaces import action_space
+
+
+class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
+    """Choose the seat cushion ``(k_c, c_c)`` and suspension ``(k_s, c_s)`` of a quarter car with seated driver.
+
+    Each episode is one design decision: the agent observes the (fixed) context, proposes a design, and is
+    rewarded with minus the ride objective of that design (Gündoğdu 2007; see ``shared/PROBLEM.md``).
+
+    ## Action Space
+    ``Box(-1, 1, (4,), float32)``, mapped affinely onto the design box (``prob.bounds``) in the order
+    ``(k_c, c_c, k_s, c_s)``, in float64: ``x = lo + (a + 1) / 2 * (hi - lo)``
+    (:func:`qcar_gym.envs.spaces.action_to_design`). Paper box: ``k_c`` 2 500-20 000 N/m, ``c_c`` 131.59-1 649.3
+    N s/m, ``k_s`` 8 000-24 000 N/m, ``c_s`` 490-1 470 N s/m. A component outside ``[-1, 1]`` by more than one
+    float32 ulp (:data:`~qcar_gym.envs.spaces.ACTION_TOLERANCE`), a non-finite component or a wrong shape
+    raises ``ValueError`` (clip before stepping); within that rounding the design is pinned onto the box edge.
+
+    ## Observation Space
+    ``Box(0, high, (12,), float32)`` (``high`` 1 for flags, the largest float32 for ratios): the normalised
+    context (driver, vehicle, road) of :mod:`qcar_gym.envs.context` -- ``m/65, m_s/240, m_u/36, k_y/160000,
+    c_t/1360, k_t/45005.3``, a one-hot road type (step, bump, ISO 8608), the road level, speed and length.
+    It is the same for every episode of one env (a random ISO road changes its phases, not its class or speed),
+    so a contextual env can keep this API.
+
+    ## Rewards
+    ``reward = -J(x)`` for the design ``x`` of the action, where ``J`` is the chosen objective: ``"mixed"``
+    (default) ``J_mixed = sum_i ((J_i - J_i*) / J_i*)^2`` over ``HA, CF, SD, TD`` with the ideal point ``J_i*``
+    of the episode's problem, or one of ``"HA"``, ``"CF"``, ``"SD"``, ``"TD"``, ``"SMA"``. The best reward of the
+    paper scenario is ``-0.32136980259`` at ``x = (2500, 145.868, 8000, 1470)``.
+
+    ## Starting State
+    There is no dynamic state: ``reset`` returns the context. On a random ISO 8608 road (``road="iso8608"``
+    with no ``"seed"`` in ``road_kwargs``) reset draws the episode's road seed from ``self.np_random``.
+
+    ## Episode End
+    Every episode is one step: ``terminated=True``, ``truncated=False``. Stepping again before ``reset`` raises
+    :class:`gymnasium.error.ResetNeeded`.
+
+    ## Info
+    ``reset``: ``{}``, or ``{"road_seed": int}`` on a random road. ``step``: ``"x"`` the physical design
+    ``(4,)`` float64, every metric ``"HA", "CF", "SD", "TD", "SMA", "VDV"`` (float), ``"J_mixed"`` (float) and
+    ``"ideal"`` (``{"HA", "CF", "SD", "TD"} -> float``) unless ``mixed_info=False`` with an individual objective,
+    and ``"road_seed"`` on a random road.
+
+    ## Arguments
+    ``gymnasium.make("qcar_gym/SeatSuspension-v0", objective="mixed", road="step", road_kwargs=None,
+    mixed_info=True, preset="paper", **overrides)``
+
+    * ``objective``: ``"mixed"`` (alias ``"J_mixed"``), ``"HA"``, ``"CF"``, ``"SD"``, ``"TD"``, ``"SMA"``;
+      anything else raises ``ValueError``.
+    * ``road``, ``road_kwargs``: ``"step"`` (the paper's), ``"bump"`` or ``"iso8608"`` and that road's
+      arguments (:func:`qcar_gym.make_road`); ``road_kwargs={"seed": s}`` fixes an ISO road.
+    * ``mixed_info``: see Info. The ideal point of a problem other than the paper preset on the step road is not
+      cached in the package: the reference solver computes it on first use and memoises it in the process. That
+      is expensive -- about 30 s for the step road with an override, minutes for the bump, and minutes for
+      EVERY new random ISO road with ``objective="mixed"`` (each episode draws a new road). Individual objectives
+      with ``mixed_info=False`` are cheap (one simulation per step).
+    * ``**overrides``: any preset override of :func:`qcar_gym.make_problem` (``m, m_s, m_u, k_y, c_t, k_t,
+      h, T, dt, bounds, ...``); unknown names raise ``ValueError``.
+
+    The vector version (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) is
+    :class:`~qcar_gym.envs.seat_suspension_vector.SeatSuspensionVectorEnv`; for stable-baselines3 see
+    :mod:`qcar_gym.envs.sb3`.
+
+    ## Example
+    >>> import gymnasium as gym, numpy as np, qcar_gym
+    >>> env = gym.make("qcar_gym/SeatSuspension-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs[:6]
+    array([1., 1., 1., 1., 1., 1.], dtype=float32)
+    >>> _, reward, terminated, truncated, info = env.step(np.array([-1, -1, -1, 1], dtype=np.float32))
+    >>> round(float(reward), 4), terminated, truncated
+    (-0.3409, True, False)
+    >>> info["x"]
+    array([2500.  ,  131.59, 8000.  , 1470.  ])
+
+    ## Version History
+    * v0: initial version (qcar-gym 0.1.0).
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": []}
+
+    def __init__(self, objective: str = "mixed", *, road="step", road_kwargs: dict | None = None,
+                 mixed_info: bool = True, preset: str = "paper", render_mode: str | None = None, **overrides):
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None (this env does not render), got {render_mode!r}")
+        self.render_mode = None
+        self.task = DesignTask(objective, road=road, road_kwargs=road_kwargs, mixed_info=mixed_info,
+                               preset=preset, **overrides)
+        self.action_space = action_space(len(self.task.bounds))
+        self.observation_space = context_space()
+        self._road_seed: int | None = None
+        self._problem = None if self.task.draws_road else self.task.problem_for(None)
+        self._needs_reset = True
+
+    @property
+    def problem(self):
+        """The :class:`~qcar_gym.problem.Problem` of the current (or last) episode; ``None`` before the first
+        reset on a random road."""
+        return self._problem
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options are not supported by this env, got keys {sorted(options)}")
+        self._road_seed = self.task.draw_road_seed(self.np_random)
+        self._problem = self.task.problem_for(self._road_seed)
+        self._needs_reset = False
+        return self.task.observation.copy(), self.task.reset_info(self._road_seed)
+
+    def step(self, action):
+        if self._needs_reset:
+            raise ResetNeeded("call reset() before step(): every episode of this env is a single step")
+        out = self.task.outcome(self._problem, action, self._road_seed, batched=False)
+        self._needs_reset = True
+        return self.task.observation.copy(), float(out.rewards[0]), True, False, info_row(out.info, 0)
+
+
+__all__ = ["SeatSuspensionEnv"]
