@@ -79,11 +79,16 @@ def state_space(params: Params, X) -> tuple[np.ndarray, np.ndarray]:
     """Batched ``A`` ``(n, 8, 8)`` and ``B`` ``(n, 8)`` of ``x' = A x + B z_r`` for designs ``X``."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
     M, K, C = mass_stiffness_damping(params, X)
-    n = X.shape[0]
-    A = np.zeros((n, N_STATE, N_STATE))
+    A = first_order_matrix(M, K, C)
+    B = np.zeros((X.shape[0], N_STATE))
+    B[:, 4 + IU] = params.k_y / params.m_u  # the tyre pushes the unsprung mass by k_y z_r
+    return A, B
+
+
+def first_order_matrix(M: np.ndarray, K: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``A = [[0, I], [-M^-1 K, -M^-1 C]]`` ``(n, 8, 8)`` from masses ``(4,)`` and ``K, C`` ``(n, 4, 4)``."""
+    A = np.zeros((K.shape[0], N_STATE, N_STATE))
     A[:, :4, 4:] = np.eye(4)
     A[:, 4:, :4] = -K / M[:, None]
     A[:, 4:, 4:] = -C / M[:, None]
-    B = np.zeros((n, N_STATE))
-    B[:, 4 + IU] = params.k_y / params.m_u  # the tyre pushes the unsprung mass by k_y z_r
-    return A, B
+    return A

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import mass_stiffness_damping, state_space
+from .model import first_order_matrix, mass_stiffness_damping
 from .params import Params
 
 
@@ -35,8 +35,7 @@ class Modes:
 def modes(params: Params, X: np.ndarray) -> Modes:
     """Modal decomposition of designs ``X`` ``(n, 4)`` (validated)."""
     Mdiag, K, C = mass_stiffness_damping(params, X)
-    A, _ = state_space(params, X)
-    lam = np.linalg.eigvals(A)  # (n, 8)
+    lam = np.linalg.eigvals(first_order_matrix(Mdiag, K, C))  # (n, 8)
     L = lam[:, :, None, None]
     Q = L * L * np.diag(Mdiag) + L * C[:, None] + K[:, None]  # (n, 8, 4, 4)
     v = np.empty(lam.shape + (4,), dtype=complex)

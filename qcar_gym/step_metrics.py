@@ -31,7 +31,8 @@ from .simulate import simulate
 
 #: Designs with an eigenvalue condition number above this use the sampled-response path.
 COND_LIMIT = 1e6
-_BLOCK = 32  # samples evaluated per block when searching the peak
+_BLOCK_SAMPLES = 4096  # peak search: samples x designs evaluated per block (a small batch takes long blocks)
+_BLOCK = 32  # shortest block [samples] of the peak search
 
 _CHUNK = 512  # designs per chunk: keeps the (designs, 330) temporaries in cache
 # a^4 = sum over multisets i<=j<=k<=l of 8 modes, with multinomial weights; each multiset is written as a
@@ -92,6 +93,7 @@ def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarr
     positive imaginary part first, real eigenvalues with imaginary part exactly 0).
     """
     n = r.shape[0]
+    block = int(np.clip(2 ** int(np.log2(max(_BLOCK_SAMPLES // n, 1))), _BLOCK, 512))
     weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
     order = np.argsort(-weight, axis=1, kind="stable")
     keep = int((weight > 0).sum(axis=1).max())
@@ -99,17 +101,17 @@ def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarr
     r = np.take_along_axis(r * weight, order, axis=1)
     lam = np.take_along_axis(lam, order, axis=1)
     # mu^j, j < BLOCK, by doubling: P[j + m] = P[j] mu^m (products, no per-sample exp)
-    P = np.empty(lam.shape + (_BLOCK,), dtype=complex)
+    P = np.empty(lam.shape + (block,), dtype=complex)
     P[..., 0] = 1.0
     step = np.exp(lam * dt)
     filled = 1
-    while filled < _BLOCK:
-        m = min(filled, _BLOCK - filled)
+    while filled < block:
+        m = min(filled, block - filled)
         P[..., filled : filled + m] = P[..., :m] * step[..., None]
         filled += m
         step = step * step
     P_real = np.concatenate([P.real, -P.imag], axis=1)  # Re(w P) = [Re w, Im w] @ P_real
-    mu_block = np.exp(lam * (dt * _BLOCK))
+    mu_block = np.exp(lam * (dt * block))
     peak = np.zeros(n)
     w = r
     active = np.arange(n)
@@ -118,11 +120,11 @@ def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarr
         wa = w[active]
         wr = np.concatenate([wa.real, wa.imag], axis=1)[:, None, :]
         a = np.matmul(wr, P_real[active])[:, 0, :]
-        if k0 + _BLOCK > n_samples:
+        if k0 + block > n_samples:
             a = a[:, : n_samples - k0]
         peak[active] = np.maximum(peak[active], np.abs(a).max(axis=1))
         w[active] = wa * mu_block[active]
-        k0 += _BLOCK
+        k0 += block
         envelope = np.abs(w[active]).sum(axis=1)
         active = active[envelope > peak[active]]
     return peak
