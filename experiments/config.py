@@ -1,0 +1,389 @@
+"""Declarative benchmark configuration: a TOML file parsed into frozen, validated dataclasses.
+
+A config names the problems (objective x road scenario x preset overrides), the optimisers (a label, the
+registered method and its options), the budget in evaluations, the number of seeds, the master seed and the
+output folder::
+
+    [experiment]
+    budget = 2000        # evaluations per run
+    seeds = 15           # runs per (problem, optimiser)
+    master_seed = 2007   # every per-run seed derives from it
+    out = "results/bench"
+
+    [[problems]]
+    objective = "mixed"  # or HA, CF, SD, TD, SMA ("J_mixed" is an alias)
+    road = "step"        # optional (default "step"); "bump", "iso8608"
+    # name = "mixed"     # optional label (default: objective, plus "-road" off the step road)
+    # preset = "paper"
+    # [problems.road_kwargs]   e.g. road_class = "C"
+    # [problems.overrides]     any Params field, e.g. m = 80.0
+
+    [[optimizers]]
+    name = "cmaes"       # label (file names, tables); method defaults to it
+    # method = "cmaes"
+    # [optimizers.options]     passed to optimizers.minimize(**options)
+
+Unknown keys at any level raise ``ValueError`` naming them; so do bad types and values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+import re
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+from qcar_gym.problem import objective_key
+
+#: Path of the default config (the paper's comparison) inside the package.
+DEFAULT_CONFIG = "default.toml"
+
+_LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+_EXPERIMENT_KEYS = ("budget", "seeds", "master_seed", "out", "name")
+_PROBLEM_KEYS = ("name", "objective", "road", "road_kwargs", "overrides", "preset")
+_OPTIMIZER_KEYS = ("name", "method", "options")
+_TOP_KEYS = ("experiment", "problems", "optimizers")
+
+Scalar = bool | int | float | str
+
+
+def _check_keys(where: str, table: Any, allowed: tuple[str, ...]) -> None:
+    if not isinstance(table, dict):
+        raise ValueError(f"{where} must be a table, got {type(table).__name__} {table!r}")
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in {where}; allowed: {list(allowed)}")
+
+
+def _positive_int(where: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{where} must be a positive integer, got {value!r}")
+    return value
+
+
+def _label(where: str, value: Any) -> str:
+    if not isinstance(value, str) or not _LABEL.match(value):
+        raise ValueError(
+            f"{where} must be a non-empty string of letters, digits and _.+- (used in file names), got {value!r}"
+        )
+    return value
+
+
+class Table(tuple):
+    """A frozen TOML table: a sorted tuple of ``(key, value)`` pairs (hashable, picklable)."""
+
+
+_NO_ENTRIES = Table()
+
+
+def _freeze(where: str, value: Any):
+    """TOML value -> hashable (tables become :class:`Table`, arrays tuples)."""
+    if isinstance(value, dict):
+        return Table(sorted((str(k), _freeze(f"{where}.{k}", v)) for k, v in value.items()))
+    if isinstance(value, list):
+        return tuple(_freeze(f"{where}[{i}]", v) for i, v in enumerate(value))
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    raise ValueError(f"{where} must be a number, string, boolean, array or table, got {value!r}")
+
+
+def _thaw(value: Any):
+    """Inverse of :func:`_freeze` for keyword arguments (tables -> dict; arrays stay tuples)."""
+    if isinstance(value, Table):
+        return {k: _thaw(v) for k, v in value}
+    if isinstance(value, tuple):
+        return tuple(_thaw(v) for v in value)
+    return value
+
+
+def _mapping(where: str, value: Any) -> tuple:
+    if not isinstance(value, dict):
+        raise ValueError(f"{where} must be a table, got {value!r}")
+    return _freeze(where, value)
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """One design problem: an objective on a road scenario of a preset with parameter overrides.
+
+    Attributes
+    ----------
+    name : str
+        Label used in file names and tables (unique in a config).
+    objective : str
+        Canonical objective name (:data:`qcar_gym.OBJECTIVES`).
+    road : str
+        Road scenario name (``"step"``, ``"bump"``, ``"iso8608"``).
+    road_kwargs, overrides : Table
+        Road arguments and :class:`~qcar_gym.params.Params` overrides (frozen mappings).
+    preset : str
+        Parameter preset (``"paper"``).
+    """
+
+    name: str
+    objective: str
+    road: str = "step"
+    road_kwargs: Table = _NO_ENTRIES
+    overrides: Table = _NO_ENTRIES
+    preset: str = "paper"
+
+    def make(self):
+        """The :class:`qcar_gym.Problem` this spec describes (raises ``ValueError`` on bad overrides)."""
+        import qcar_gym
+
+        return qcar_gym.make_problem(self.preset, road=self.road, road_kwargs=_thaw(self.road_kwargs) or None,
+                                     **_thaw(self.overrides))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "objective": self.objective, "road": self.road,
+                "road_kwargs": _thaw(self.road_kwargs) or {}, "overrides": _thaw(self.overrides) or {},
+                "preset": self.preset}
+
+
+@dataclass(frozen=True)
+class OptimizerSpec:
+    """One optimiser of the comparison: a label, the registered method and its options.
+
+    Attributes
+    ----------
+    name : str
+        Label used in file names and tables (unique in a config).
+    method : str
+        Name registered in :func:`optimizers.available`.
+    options : Table
+        Keyword options of :func:`optimizers.minimize` (frozen mapping; validated by the method at run time).
+    """
+
+    name: str
+    method: str
+    options: Table = _NO_ENTRIES
+
+    @property
+    def kwargs(self) -> dict:
+        """The options as keyword arguments."""
+        return _thaw(self.options) or {}
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "method": self.method, "options": self.kwargs}
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """A whole sweep: every problem x optimiser x seed index, each run with ``budget`` evaluations.
+
+    Attributes
+    ----------
+    problems : tuple of ProblemSpec
+    optimizers : tuple of OptimizerSpec
+    budget : int
+        Evaluations per run.
+    seeds : int
+        Runs (seed indices ``0 .. seeds-1``) per (problem, optimiser).
+    master_seed : int
+        Root of every per-run seed (see :func:`experiments.runner.run_seed`).
+    out : str
+        Output folder.
+    name : str
+        Title of the experiment (report heading).
+    """
+
+    problems: tuple[ProblemSpec, ...]
+    optimizers: tuple[OptimizerSpec, ...]
+    budget: int = 2000
+    seeds: int = 15
+    master_seed: int = 2007
+    out: str = "results/bench"
+    name: str = "qcar-gym benchmark"
+
+    def __post_init__(self) -> None:
+        _positive_int("experiment.budget", self.budget)
+        _positive_int("experiment.seeds", self.seeds)
+        if isinstance(self.master_seed, bool) or not isinstance(self.master_seed, int) or self.master_seed < 0:
+            raise ValueError(f"experiment.master_seed must be a non-negative integer, got {self.master_seed!r}")
+        if not isinstance(self.out, str) or not self.out:
+            raise ValueError(f"experiment.out must be a non-empty path string, got {self.out!r}")
+        if not self.problems:
+            raise ValueError("problems must name at least one problem ([[problems]] tables), got none")
+        if not self.optimizers:
+            raise ValueError("optimizers must name at least one optimiser ([[optimizers]] tables), got none")
+        for kind, items in (("problems", self.problems), ("optimizers", self.optimizers)):
+            names = [s.name for s in items]
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ValueError(f"{kind} names must be unique, got duplicates {dup}")
+
+    def to_dict(self) -> dict:
+        """Plain data (JSON serialisable); :func:`config_from_dict` reads it back."""
+        return {"experiment": {"name": self.name, "budget": self.budget, "seeds": self.seeds,
+                               "master_seed": self.master_seed, "out": self.out},
+                "problems": [p.to_dict() for p in self.problems],
+                "optimizers": [o.to_dict() for o in self.optimizers]}
+
+    def replace(self, **changes) -> ExperimentConfig:
+        """A validated copy with some fields replaced."""
+        return dataclasses.replace(self, **changes)
+
+
+def _problem(i: int, table: Any) -> ProblemSpec:
+    where = f"problems[{i}]"
+    _check_keys(where, table, _PROBLEM_KEYS)
+    if "objective" not in table:
+        raise ValueError(f"{where}.objective is required; allowed: objective names such as 'mixed', 'HA'")
+    objective = objective_key(table["objective"])
+    road = table.get("road", "step")
+    if not isinstance(road, str):
+        raise ValueError(f"{where}.road must be a road name string, got {road!r}")
+    preset = table.get("preset", "paper")
+    if not isinstance(preset, str):
+        raise ValueError(f"{where}.preset must be a preset name string, got {preset!r}")
+    default_name = objective if road == "step" else f"{objective}-{road}"
+    spec = ProblemSpec(
+        name=_label(f"{where}.name", table.get("name", default_name)),
+        objective=objective,
+        road=road,
+        road_kwargs=_mapping(f"{where}.road_kwargs", table.get("road_kwargs", {})),
+        overrides=_mapping(f"{where}.overrides", table.get("overrides", {})),
+        preset=preset,
+    )
+    try:
+        spec.make()  # validates road name/arguments, preset and overrides now, not mid-sweep
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    return spec
+
+
+def _optimizer(i: int, table: Any, available: tuple[str, ...] | None) -> OptimizerSpec:
+    where = f"optimizers[{i}]"
+    _check_keys(where, table, _OPTIMIZER_KEYS)
+    if "name" not in table:
+        raise ValueError(f"{where}.name is required (a label; method defaults to it)")
+    name = _label(f"{where}.name", table["name"])
+    method = table.get("method", name)
+    if not isinstance(method, str):
+        raise ValueError(f"{where}.method must be a string, got {method!r}")
+    if available is not None and method not in available:
+        raise ValueError(f"{where}.method {method!r} is not a registered optimiser; available: {list(available)}")
+    return OptimizerSpec(name=name, method=method, options=_mapping(f"{where}.options", table.get("options", {})))
+
+
+def available_optimizers() -> tuple[str, ...]:
+    """Names registered in the ``optimizers`` package."""
+    import optimizers
+
+    return tuple(optimizers.available())
+
+
+def config_from_dict(data: dict, *, check_methods: bool = True) -> ExperimentConfig:
+    """Validate plain data (a parsed TOML document or :meth:`ExperimentConfig.to_dict`) into a config.
+
+    Parameters
+    ----------
+    data : dict
+        Tables ``experiment``, ``problems`` (array of tables) and ``optimizers`` (array of tables).
+    check_methods : bool
+        Check each optimiser's method against :func:`optimizers.available` (off when only reporting).
+    """
+    _check_keys("the config", data, _TOP_KEYS)
+    exp = data.get("experiment", {})
+    _check_keys("[experiment]", exp, _EXPERIMENT_KEYS)
+    problems = data.get("problems", [])
+    opts = data.get("optimizers", [])
+    if not isinstance(problems, list):
+        raise ValueError(f"problems must be an array of tables ([[problems]]), got {problems!r}")
+    if not isinstance(opts, list):
+        raise ValueError(f"optimizers must be an array of tables ([[optimizers]]), got {opts!r}")
+    available = available_optimizers() if check_methods else None
+    name = exp.get("name", ExperimentConfig.name)
+    if not isinstance(name, str):
+        raise ValueError(f"experiment.name must be a string, got {name!r}")
+    return ExperimentConfig(
+        problems=tuple(_problem(i, t) for i, t in enumerate(problems)),
+        optimizers=tuple(_optimizer(i, t, available) for i, t in enumerate(opts)),
+        budget=exp.get("budget", ExperimentConfig.budget),
+        seeds=exp.get("seeds", ExperimentConfig.seeds),
+        master_seed=exp.get("master_seed", ExperimentConfig.master_seed),
+        out=exp.get("out", ExperimentConfig.out),
+        name=name,
+    )
+
+
+def default_config_text() -> str:
+    """Text of the packaged default config (``experiments/configs/default.toml``)."""
+    return resources.files("experiments").joinpath("configs", DEFAULT_CONFIG).read_text()
+
+
+def load_config(path: str | pathlib.Path | None = None) -> tuple[ExperimentConfig, str]:
+    """Read and validate a TOML config; ``None`` reads the packaged default.
+
+    Returns
+    -------
+    config : ExperimentConfig
+    text : str
+        The file's text (saved beside the results).
+    """
+    if path is None:
+        text = default_config_text()
+        where = f"the default config {DEFAULT_CONFIG}"
+    else:
+        p = pathlib.Path(path)
+        if not p.is_file():
+            raise ValueError(f"config file {str(path)!r} does not exist")
+        text = p.read_text()
+        where = str(path)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config {where} is not valid TOML: {exc}") from None
+    return config_from_dict(data), text
+
+
+def read_saved_config(out_dir: str | pathlib.Path) -> ExperimentConfig:
+    """The resolved config a sweep saved in its output folder (``config.json``)."""
+    p = pathlib.Path(out_dir) / "config.json"
+    if not p.is_file():
+        raise ValueError(f"{str(out_dir)!r} holds no config.json: not a qcar bench output folder")
+    return config_from_dict(json.loads(p.read_text()), check_methods=False)
+
+
+def with_overrides(config: ExperimentConfig, *, optimizers: list[str] | None = None,
+                   objectives: list[str] | None = None, seeds: int | None = None, budget: int | None = None,
+                   out: str | None = None) -> ExperimentConfig:
+    """Narrow or change a config for a quick run (the CLI's ``--optimizers/--objectives/--seeds/--budget/--out``).
+
+    ``optimizers`` keeps the config's optimisers with those labels in the given order; a label not in the config
+    but registered in :func:`optimizers.available` is added with default options. ``objectives`` keeps the
+    problems of those objectives; an objective with no problem in the config gets one on the step road.
+    """
+    changes: dict[str, Any] = {}
+    if optimizers is not None:
+        by_name = {o.name: o for o in config.optimizers}
+        available = None
+        chosen = []
+        for n in optimizers:
+            if n in by_name:
+                chosen.append(by_name[n])
+                continue
+            available = available if available is not None else available_optimizers()
+            if n not in available:
+                raise ValueError(f"--optimizers: {n!r} is neither in the config ({list(by_name)}) nor registered "
+                                 f"({list(available)})")
+            chosen.append(OptimizerSpec(name=n, method=n))
+        changes["optimizers"] = tuple(chosen)
+    if objectives is not None:
+        chosen_p: list[ProblemSpec] = []
+        for n in objectives:
+            key = objective_key(n)
+            matching = [p for p in config.problems if p.objective == key]
+            chosen_p.extend(matching or [ProblemSpec(name=key, objective=key)])
+        changes["problems"] = tuple(dict.fromkeys(chosen_p))
+    if seeds is not None:
+        changes["seeds"] = _positive_int("--seeds", seeds)
+    if budget is not None:
+        changes["budget"] = _positive_int("--budget", budget)
+    if out is not None:
+        changes["out"] = out
+    return config.replace(**changes)

@@ -1,0 +1,339 @@
+"""The benchmark report: ``report.md`` with PNG figures, built only from a sweep's output folder.
+
+Everything is derived from the per-run files (:mod:`experiments.runner`) and the saved ``config.json``:
+
+* convergence: best-so-far gap ``(f_best(n) - f_ref) / |f_ref|`` against evaluations ``n``, median and
+  interquartile band per method (log-log);
+* ECDF (COCO style): fraction of (run, target) pairs whose gap has reached the target by ``n`` evaluations, for
+  :data:`ECDF_TARGETS` (51 log-spaced targets ``1e-8 .. 1e2``);
+* fixed-budget table: median ``[Q1, Q3]`` gap at :data:`FIXED_BUDGETS` (those ``<=`` the budget, plus the budget);
+* expected running time ``ERT = sum of evaluations of all runs until success (or their end) / successes`` and the
+  success rate at :data:`ERT_TARGETS` (``1e-1 .. 1e-8``);
+* pairwise two-sided Mann-Whitney U (rank-sum) tests on the final gaps;
+* wall time per method;
+* the paper's Table 1: the classic designs, then per problem the GA's best design beside the reference optimum,
+  every metric from ``prob.evaluate``.
+
+A run that stops before the budget keeps its last best-so-far value up to the budget (its gap stops falling).
+Gaps ``<= 0`` (the reference optimum reached, within its accuracy) are drawn at :data:`PLOT_FLOOR` on the log
+axes; tables show the values as they are.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import ExperimentConfig, ProblemSpec, read_saved_config
+from .runner import plan_runs, read_result, read_trace, run_paths
+
+FIXED_BUDGETS: tuple[int, ...] = (50, 100, 200, 500, 1000, 2000)
+ERT_TARGETS: tuple[float, ...] = tuple(10.0 ** -k for k in range(1, 9))
+ECDF_TARGETS: np.ndarray = 10.0 ** np.linspace(-8, 2, 51)
+PLOT_FLOOR = 1e-12
+GA_METHOD = "ga"
+
+
+@dataclass(frozen=True)
+class MethodRuns:
+    """The successful runs of one optimiser on one problem.
+
+    Attributes
+    ----------
+    name : str
+        Optimiser label.
+    gaps : ndarray (runs, budget)
+        Best-so-far gap after each evaluation, held at its last value after a run's end.
+    nfev : ndarray (runs,)
+    final_gap : ndarray (runs,)
+        ``(res.fun - f_ref) / |f_ref|`` of each run.
+    best_f : ndarray (runs,)
+    best_x : ndarray (runs, 4)
+    wall_s : ndarray (runs,)
+    """
+
+    name: str
+    gaps: np.ndarray
+    nfev: np.ndarray
+    final_gap: np.ndarray
+    best_f: np.ndarray
+    best_x: np.ndarray
+    wall_s: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.nfev.size)
+
+
+def load_runs(config: ExperimentConfig, out_dir: pathlib.Path) -> tuple[dict, list[dict]]:
+    """``{problem: {optimizer: MethodRuns}}`` of the successful runs, and the rows of the failed ones."""
+    by_key: dict[tuple[str, str], list] = {}
+    failed = []
+    for run in plan_runs(config):
+        json_path, npz_path = run_paths(run, out_dir)
+        rec = read_result(json_path)
+        if rec is None or rec.get("fingerprint") != run.fingerprint:
+            continue
+        row = rec["row"]
+        if row["error"] is not None:
+            failed.append(row)
+            continue
+        tr = read_trace(npz_path)
+        gap = (tr["best"] - row["f_ref"]) / abs(row["f_ref"])
+        full = np.empty(config.budget)
+        full[: gap.size] = gap
+        full[gap.size:] = gap[-1] if gap.size else np.inf
+        by_key.setdefault((run.problem.name, run.optimizer.name), []).append((row, full))
+    out: dict[str, dict[str, MethodRuns]] = {}
+    for p in config.problems:
+        out[p.name] = {}
+        for o in config.optimizers:
+            items = by_key.get((p.name, o.name), [])
+            if not items:
+                continue
+            rows = [r for r, _ in items]
+            out[p.name][o.name] = MethodRuns(
+                name=o.name, gaps=np.array([g for _, g in items]),
+                nfev=np.array([r["nfev"] for r in rows]), final_gap=np.array([r["gap"] for r in rows]),
+                best_f=np.array([r["best_f"] for r in rows]),
+                best_x=np.array([[r["k_c"], r["c_c"], r["k_s"], r["c_s"]] for r in rows]),
+                wall_s=np.array([r["wall_s"] for r in rows]))
+    return out, failed
+
+
+# Statistics -------------------------------------------------------------------------------------------------------
+def first_hits(gaps: np.ndarray, target: float) -> np.ndarray:
+    """Evaluations (1-based) at which each run's gap first is ``<= target``; 0 where it never is."""
+    hit = gaps <= target
+    return np.where(hit.any(axis=1), hit.argmax(axis=1) + 1, 0)
+
+
+def ert(gaps: np.ndarray, nfev: np.ndarray, target: float) -> tuple[float, int]:
+    """Expected running time to ``target`` and the number of successful runs.
+
+    ``ERT = (sum over successful runs of evaluations to success + sum over the others of their nfev) /
+    successes``; ``inf`` without a success.
+    """
+    hits = first_hits(gaps, target)
+    succ = hits > 0
+    total = float(hits[succ].sum() + nfev[~succ].sum())
+    n = int(succ.sum())
+    return (total / n if n else math.inf), n
+
+
+def ecdf(gaps: np.ndarray, targets: np.ndarray = ECDF_TARGETS) -> np.ndarray:
+    """Fraction of (run, target) pairs reached after each evaluation, shape ``(budget,)``."""
+    return (gaps[:, :, None] <= targets[None, None, :]).mean(axis=(0, 2))
+
+
+def rank_sum(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sided Mann-Whitney U p-value of two samples of final gaps (``nan`` when undefined)."""
+    from scipy.stats import mannwhitneyu
+
+    if a.size == 0 or b.size == 0:
+        return math.nan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def _quartiles(v: np.ndarray) -> tuple[float, float, float]:
+    q1, med, q3 = np.percentile(v, [25, 50, 75])
+    return float(med), float(q1), float(q3)
+
+
+def budgets_for(budget: int) -> list[int]:
+    """The fixed budgets reported for a sweep of ``budget`` evaluations."""
+    out = [b for b in FIXED_BUDGETS if b <= budget]
+    return out if out and out[-1] == budget else out + [budget]
+
+
+# Markdown ---------------------------------------------------------------------------------------------------------
+def _g(v: float) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if math.isinf(v):
+        return "∞"
+    return f"{v:.3g}"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def fixed_budget_table(runs: dict[str, MethodRuns], budget: int) -> str:
+    """Median ``[Q1, Q3]`` gap per method at each reported budget."""
+    bs = budgets_for(budget)
+    rows = []
+    for name, mr in runs.items():
+        cells = []
+        for b in bs:
+            med, q1, q3 = _quartiles(mr.gaps[:, b - 1])
+            cells.append(f"{_g(med)} [{_g(q1)}, {_g(q3)}]")
+        rows.append([name, str(mr.n)] + cells)
+    return _table(["method", "runs"] + [f"n={b}" for b in bs], rows)
+
+
+def ert_table(runs: dict[str, MethodRuns]) -> str:
+    """ERT (evaluations) and success count per method at each of :data:`ERT_TARGETS`."""
+    rows = []
+    for name, mr in runs.items():
+        cells = []
+        for t in ERT_TARGETS:
+            e, n = ert(mr.gaps, mr.nfev, t)
+            cells.append(f"{_g(e)} ({n}/{mr.n})")
+        rows.append([name] + cells)
+    return _table(["method"] + [f"{t:.0e}" for t in ERT_TARGETS], rows)
+
+
+def rank_sum_table(runs: dict[str, MethodRuns]) -> str:
+    """Pairwise two-sided Mann-Whitney U p-values on the final gaps, with each method's median final gap."""
+    names = list(runs)
+    rows = []
+    for a in names:
+        cells = [a, _g(_quartiles(runs[a].final_gap)[0])]
+        for b in names:
+            cells.append("—" if a == b else f"{rank_sum(runs[a].final_gap, runs[b].final_gap):.2g}")
+        rows.append(cells)
+    return _table(["method", "median final gap"] + names, rows)
+
+
+def wall_table(all_runs: dict[str, dict[str, MethodRuns]], optimizer_names: list[str]) -> str:
+    """Median wall time per run [s] of each method on each problem, and its total over the sweep."""
+    problems = list(all_runs)
+    rows = []
+    for o in optimizer_names:
+        cells, total = [o], 0.0
+        for p in problems:
+            mr = all_runs[p].get(o)
+            cells.append(_g(float(np.median(mr.wall_s))) if mr else "n/a")
+            total += float(mr.wall_s.sum()) if mr else 0.0
+        rows.append(cells + [f"{total:.1f}"])
+    return _table(["method"] + [f"{p} median [s]" for p in problems] + ["total [s]"], rows)
+
+
+_T1_METRICS = ("HA", "CF", "SD", "TD", "SMA", "VDV", "J_mixed")
+
+
+def _t1_row(label: str, source: str, prob, x: np.ndarray) -> list[str]:
+    m = prob.evaluate(np.asarray(x, dtype=float))
+    return [label, source] + [f"{v:.6g}" for v in x] + [f"{float(m[k][0]):.6g}" for k in _T1_METRICS]
+
+
+def table1(config: ExperimentConfig, all_runs: dict[str, dict[str, MethodRuns]]) -> str:
+    """The paper's Table 1: classic designs, then per problem the GA's best design and the reference optimum."""
+    ga_names = [o.name for o in config.optimizers if o.method == GA_METHOD]
+    first = next((p for p in config.problems if p.road == "step"), config.problems[0])
+    base = first.make()
+    rows = [_t1_row("Classic lower", "classic", base, base.classic["lower"]),
+            _t1_row("Classic upper", "classic", base, base.classic["upper"])]
+    for p in config.problems:
+        prob = p.make()
+        for g in ga_names:
+            mr = all_runs[p.name].get(g)
+            if mr is not None:
+                rows.append(_t1_row(p.name, f"{g} best of {mr.n}", prob, mr.best_x[int(np.argmin(mr.best_f))]))
+        rows.append(_t1_row(p.name, "reference optimum", prob, prob.reference(p.objective).x))
+    header = ["row", "design from", "k_c [N/m]", "c_c [N s/m]", "k_s [N/m]", "c_s [N s/m]", *_T1_METRICS]
+    note = "" if ga_names else "\n\n(No optimiser with method `ga` in this sweep: only the reference rows.)"
+    return _table(header, rows) + note
+
+
+# Figures ----------------------------------------------------------------------------------------------------------
+def _plot_problem(p: ProblemSpec, runs: dict[str, MethodRuns], budget: int, out_dir: pathlib.Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = np.arange(1, budget + 1)
+    names = []
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name, mr in runs.items():
+        q1, med, q3 = np.percentile(np.maximum(mr.gaps, PLOT_FLOOR), [25, 50, 75], axis=0)
+        (line,) = ax.loglog(n, med, label=f"{name} ({mr.n} runs)")
+        ax.fill_between(n, q1, q3, color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("best-so-far gap (f - f_ref) / |f_ref|")
+    ax.set_title(f"{p.name}: median and IQR over runs")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    names.append(f"{p.name}-convergence.png")
+    fig.savefig(out_dir / names[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for name, mr in runs.items():
+        ax.semilogx(n, ecdf(mr.gaps), label=name)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("fraction of (run, target) pairs reached")
+    ax.set_title(f"{p.name}: ECDF, {ECDF_TARGETS.size} targets 1e-8..1e2")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    fig.tight_layout()
+    names.append(f"{p.name}-ecdf.png")
+    fig.savefig(out_dir / names[-1], dpi=110)
+    plt.close(fig)
+    return names
+
+
+def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
+    """Write ``report.md`` and its PNGs into a sweep's output folder; returns the report's path."""
+    out_dir = pathlib.Path(out_dir)
+    config = read_saved_config(out_dir)
+    all_runs, failed = load_runs(config, out_dir)
+    n_ok = sum(mr.n for d in all_runs.values() for mr in d.values())
+    n_missing = len(config.problems) * len(config.optimizers) * config.seeds - n_ok - len(failed)
+    methods = ", ".join(f"{o.name} (`{o.method}`{', ' + str(o.kwargs) if o.kwargs else ''})"
+                        for o in config.optimizers)
+    lines = [
+        f"# {config.name}", "",
+        (f"Budget {config.budget} evaluations per run, {config.seeds} seeds per (problem, optimiser), master seed "
+         f"{config.master_seed}. Problems: {', '.join(p.name for p in config.problems)}. Optimisers: {methods}. "
+         f"Runs: {n_ok} finished, {len(failed)} failed, {n_missing} missing."), "",
+        ("Gap = (f - f_ref) / |f_ref| with f_ref = `prob.reference(objective).fun` (the deterministic reference "
+         "optimum); a run that stops before the budget keeps its last best value. Figures draw gaps <= "
+         f"{PLOT_FLOOR:g} (the reference reached within its accuracy) at {PLOT_FLOOR:g}; tables show them as they "
+         "are (slightly negative values: an optimiser beat the reference solver in the last digits)."), "",
+        "## Table 1 (paper): classic designs, GA best designs and reference optima", "",
+        table1(config, all_runs), "",
+    ]
+    for p in config.problems:
+        runs = all_runs[p.name]
+        lines += [f"## Problem `{p.name}` (objective {p.objective}, road {p.road})", ""]
+        if not runs:
+            lines += ["No finished runs.", ""]
+            continue
+        figs = _plot_problem(p, runs, config.budget, out_dir)
+        lines += [" ".join(f"![{f}]({f})" for f in figs), "",
+                  "### Fixed-budget gap: median [Q1, Q3]", "", fixed_budget_table(runs, config.budget), "",
+                  "### ERT [evaluations] (successes/runs) to reach gap <= target", "", ert_table(runs), "",
+                  "### Rank-sum test (two-sided Mann-Whitney U p-values, final gaps)", "", rank_sum_table(runs), ""]
+    lines += ["## Wall time per method", "", wall_table(all_runs, [o.name for o in config.optimizers]), ""]
+    if failed:
+        lines += ["## Failed runs", "",
+                  _table(["problem", "optimizer", "seed", "error"],
+                         [[r["problem"], r["optimizer"], str(r["seed_index"]), _cell(r["error"])] for r in failed]),
+                  "", "Tracebacks: the `traceback` field of each run's `runs/<problem>/<optimizer>/seed-<k>.json`.",
+                  ""]
+    path = out_dir / "report.md"
+    from .runner import atomic_write_text
+
+    atomic_write_text(path, "\n".join(lines))
+    return path
+
+
+__all__ = ["ECDF_TARGETS", "ERT_TARGETS", "FIXED_BUDGETS", "MethodRuns", "budgets_for", "ecdf", "ert",
+           "first_hits", "fixed_budget_table", "load_runs", "rank_sum", "table1", "write_report"]

@@ -1,0 +1,306 @@
+"""The benchmark runner and report (experiments/): config, seeds, files, resume, failures, Dask, report."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import pathlib
+import tomllib
+
+import numpy as np
+import pytest
+
+from experiments import cli, report, runner
+from experiments import config as cfg
+from qcar_gym.cli import main as qcar_main
+
+TINY = """
+[experiment]
+name = "tiny"
+budget = 60
+seeds = 2
+master_seed = 11
+out = "{out}"
+
+[[problems]]
+objective = "mixed"
+
+[[problems]]
+objective = "HA"
+
+[[optimizers]]
+name = "random"
+
+[[optimizers]]
+name = "cmaes"
+"""
+
+FAILING = """
+[[optimizers]]
+name = "broken"        # a real method with an invalid option: every run raises ValueError inside minimize
+method = "de"
+[optimizers.options]
+no_such_option = 1
+"""
+
+
+def _write(tmp_path: pathlib.Path, text: str, out: pathlib.Path) -> pathlib.Path:
+    path = tmp_path / "cfg.toml"
+    path.write_text(text.format(out=out.as_posix()))
+    return path
+
+
+def _rows(out: pathlib.Path) -> list[dict]:
+    with open(out / "summary.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _without_wall(rows: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    """The tiny config run once end to end through the ``qcar`` command (in-process)."""
+    tmp = tmp_path_factory.mktemp("tiny")
+    out = tmp / "out"
+    path = _write(tmp, TINY, out)
+    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1"])
+    return path, out, status
+
+
+# Config -----------------------------------------------------------------------------------------------------------
+def test_default_config_covers_the_papers_comparison():
+    config, text = cfg.load_config(None)
+    assert {p.objective for p in config.problems} == {"mixed", "HA", "CF", "SD", "TD"}
+    assert all(p.road == "step" for p in config.problems)
+    assert {o.method for o in config.optimizers} == {"ga", "cmaes", "de", "rl", "random"}
+    assert config.seeds == 15
+    assert tomllib.loads(text)["experiment"]["budget"] == config.budget
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("[experiment]\nbudgett = 3\n", "budgett"),
+    ("[experiment]\n[[problems]]\nobjective = 'mixed'\ncolour = 1\n", "colour"),
+    ("[[problems]]\nobjective = 'mixed'\n[[optimizers]]\nname = 'random'\nflavour = 2\n", "flavour"),
+    ("[extra]\n", "extra"),
+])
+def test_unknown_keys_are_named(text, needle):
+    with pytest.raises(ValueError, match=needle):
+        cfg.config_from_dict(tomllib.loads(text))
+
+
+@pytest.mark.parametrize("data, needle", [
+    ({"experiment": {"budget": 0}}, "budget"),
+    ({"experiment": {"seeds": 2.5}}, "seeds"),
+    ({"experiment": {"master_seed": -1}}, "master_seed"),
+    ({"problems": [{"objective": "comfort"}]}, "comfort"),
+    ({"problems": [{"objective": "HA", "road": "cobbles"}]}, "cobbles"),
+    ({"problems": [{"objective": "HA", "overrides": {"mass": 3}}]}, "mass"),
+    ({"problems": [{"objective": "HA"}, {"objective": "HA"}], "optimizers": [{"name": "random"}]}, "duplicates"),
+    ({"problems": [{"objective": "HA"}], "optimizers": [{"name": "simplex"}]}, "simplex"),
+    ({"problems": [{"objective": "HA"}], "optimizers": [{"name": "a/b", "method": "random"}]}, "a/b"),
+])
+def test_bad_values_raise_with_field_and_value(data, needle):
+    with pytest.raises(ValueError, match=needle):
+        cfg.config_from_dict(data)
+
+
+def test_config_round_trips_through_plain_data():
+    data = {"experiment": {"budget": 30, "seeds": 3},
+            "problems": [{"objective": "J_mixed"},
+                         {"objective": "HA", "road": "bump", "road_kwargs": {"height": 0.03},
+                          "overrides": {"m": 80.0, "bounds": [[2500, 20000], [131.59, 1649.3], [8000, 24000],
+                                                              [490, 1470]]}}],
+            "optimizers": [{"name": "de-rand", "method": "de", "options": {"strategy": "rand1bin"}}]}
+    c = cfg.config_from_dict(data)
+    assert c.problems[0].name == "mixed" and c.problems[1].name == "HA-bump"
+    assert c.problems[1].make().params.m == 80.0
+    assert c.optimizers[0].kwargs == {"strategy": "rand1bin"}
+    assert cfg.config_from_dict(json.loads(json.dumps(c.to_dict()))) == c
+
+
+def test_overrides_narrow_and_extend():
+    config, _ = cfg.load_config(None)
+    c = cfg.with_overrides(config, optimizers=["random", "de"], objectives=["HA", "SMA"], seeds=3, budget=40)
+    assert [o.name for o in c.optimizers] == ["random", "de"]
+    assert [p.objective for p in c.problems] == ["HA", "SMA"]
+    assert (c.seeds, c.budget) == (3, 40)
+    with pytest.raises(ValueError, match="nelder"):
+        cfg.with_overrides(config, optimizers=["nelder"])
+
+
+# Seeds ------------------------------------------------------------------------------------------------------------
+def test_seeds_are_keyed_by_labels_not_positions():
+    a = cfg.config_from_dict({"experiment": {"seeds": 3}, "problems": [{"objective": "HA"}],
+                              "optimizers": [{"name": "random"}, {"name": "de"}]})
+    b = a.replace(optimizers=(cfg.OptimizerSpec("cmaes", "cmaes"),) + a.optimizers, seeds=4)
+    seeds_a = {(r.optimizer.name, r.seed_index): r.seed for r in runner.plan_runs(a)}
+    seeds_b = {(r.optimizer.name, r.seed_index): r.seed for r in runner.plan_runs(b)}
+    assert all(seeds_b[k] == v for k, v in seeds_a.items())
+    assert len(set(seeds_b.values())) == len(seeds_b)  # all distinct
+    # the documented derivation, recomputed independently of run_seed's code path
+    ss = np.random.SeedSequence(a.master_seed, spawn_key=(runner._stable_int("HA"), runner._stable_int("de"), 2))
+    assert seeds_a[("de", 2)] == int(ss.generate_state(1, dtype=np.uint64)[0]) >> 1
+    assert runner.run_seed(a.master_seed + 1, "HA", "de", 2) != seeds_a[("de", 2)]
+
+
+# End to end -------------------------------------------------------------------------------------------------------
+def test_tiny_sweep_writes_summary_traces_metadata_and_report(tiny_sweep):
+    path, out, status = tiny_sweep
+    assert status == 0
+    rows = _rows(out)
+    assert len(rows) == 2 * 2 * 2
+    assert list(rows[0]) == list(runner.SUMMARY_COLUMNS)
+    import qcar_gym
+
+    for r in rows:
+        assert r["error"] == "" and int(r["nfev"]) == 60
+        prob = qcar_gym.make_problem("paper")
+        x = np.array([float(r[k]) for k in ("k_c", "c_c", "k_s", "c_s")])
+        # best f agrees with an independent evaluation of the saved best design
+        assert float(r["best_f"]) == pytest.approx(float(prob.objective(r["objective"])(x)[0]), rel=1e-12)
+        f_ref = prob.reference(r["objective"]).fun
+        assert float(r["gap"]) == pytest.approx((float(r["best_f"]) - f_ref) / abs(f_ref), rel=1e-12)
+        tr = runner.read_trace(out / "runs" / r["problem"] / r["optimizer"] / f"seed-{int(r['seed_index']):03d}.npz")
+        assert tr["X"].shape == (60, 4) and list(tr["index"]) == list(range(1, 61))
+        np.testing.assert_allclose(tr["f"], prob.objective(r["objective"])(tr["X"]), rtol=1e-12)
+        np.testing.assert_array_equal(tr["best"], np.minimum.accumulate(tr["f"]))
+        assert tr["best"][-1] == float(r["best_f"])
+    assert (out / "config.toml").read_text() == path.read_text()
+    env = json.loads((out / "environment.json").read_text())
+    assert env["packages"]["numpy"] == np.__version__ and env["cpu_count"] >= 1
+    text = (out / "report.md").read_text()
+    for heading in ("Table 1", "Fixed-budget", "ERT", "Rank-sum", "Wall time"):
+        assert heading in text
+    for png in ("mixed-convergence.png", "mixed-ecdf.png", "HA-convergence.png", "HA-ecdf.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({png})" in text
+    assert "| Classic lower | classic | 2500 | 131.59 | 16000 | 980 |" in text
+
+
+def test_resume_skips_finished_and_completes_identically(tiny_sweep, tmp_path):
+    _, out, _ = tiny_sweep
+    import shutil
+
+    work = tmp_path / "out"
+    shutil.copytree(out, work)
+    before = _rows(work)
+    victims = sorted((work / "runs").rglob("seed-001.json"))[:3]
+    kept = work / "runs" / "mixed" / "random" / "seed-000.json"
+    kept_text = kept.read_text()
+    for v in victims:
+        v.unlink()
+    (victims[0].with_suffix(".npz")).unlink()
+    config = cfg.read_saved_config(work).replace(out=str(work))
+    res = runner.run_sweep(config, progress=False)
+    assert (res.n_runs, res.n_skipped, res.n_ran, res.n_failed) == (8, 5, 3, 0)
+    assert kept.read_text() == kept_text  # untouched: not rerun
+    assert _without_wall(_rows(work)) == _without_wall(before)
+
+
+def test_same_master_seed_same_summary(tiny_sweep, tmp_path):
+    _, out, _ = tiny_sweep
+    config = cfg.read_saved_config(out).replace(out=str(tmp_path / "again"))
+    runner.run_sweep(config, progress=False)
+    assert _without_wall(_rows(tmp_path / "again")) == _without_wall(_rows(out))
+    other = config.replace(master_seed=config.master_seed + 1, out=str(tmp_path / "other"))
+    runner.run_sweep(other, progress=False)
+    assert [r["seed"] for r in _rows(tmp_path / "other")] != [r["seed"] for r in _rows(out)]
+
+
+def test_failing_optimiser_is_recorded_not_fatal(tmp_path):
+    out = tmp_path / "out"
+    path = _write(tmp_path, TINY.replace('[[problems]]\nobjective = "HA"\n', "") + FAILING, out)
+    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1", "--seeds", "2",
+                        "--optimizers", "random,broken"])
+    assert status == 2  # two failed runs
+    rows = _rows(out)
+    assert [r["optimizer"] for r in rows] == ["random", "random", "broken", "broken"]
+    assert all(r["error"] == "" for r in rows[:2])
+    for r in rows[2:]:
+        assert r["error"].startswith("ValueError") and "no_such_option" in r["error"] and r["nfev"] == ""
+    rec = json.loads((out / "runs" / "mixed" / "broken" / "seed-000.json").read_text())
+    assert "Traceback" in rec["traceback"] and "no_such_option" in rec["traceback"]
+    assert "## Failed runs" in (out / "report.md").read_text()
+    # failed runs are retried on rerun, finished ones are not
+    config = cfg.read_saved_config(out)
+    res = runner.run_sweep(config, progress=False)
+    assert (res.n_skipped, res.n_ran, res.n_failed, res.exit_status) == (2, 2, 2, 2)
+
+
+def test_exit_status_is_capped():
+    r = runner.SweepResult(out_dir=pathlib.Path("."), n_runs=500, n_skipped=0, n_ran=500, n_failed=321, wall_s=1.0)
+    assert r.exit_status == runner.MAX_EXIT_STATUS == 100
+
+
+def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
+    _, out, _ = tiny_sweep
+    config = cfg.read_saved_config(out).replace(out=str(tmp_path / "pool"))
+    res = runner.run_sweep(config, jobs=2, progress=False)
+    assert res.n_failed == 0
+    assert _without_wall(_rows(tmp_path / "pool")) == _without_wall(_rows(out))
+
+
+def test_dask_local_cluster_matches_in_process(tiny_sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    _, out, _ = tiny_sweep
+    config = cfg.read_saved_config(out).replace(out=str(tmp_path / "dask"))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("inproc://")  # no network
+        res = runner.run_sweep(config, scheduler=cluster.scheduler_address, progress=False)
+    assert (res.n_ran, res.n_failed) == (8, 0)
+    assert _without_wall(_rows(tmp_path / "dask")) == _without_wall(_rows(out))
+
+
+# Report statistics ------------------------------------------------------------------------------------------------
+def test_ert_and_first_hits_on_hand_made_traces():
+    gaps = np.array([[1.0, 0.5, 0.05, 0.05], [1.0, 1.0, 1.0, 1.0], [0.08, 0.01, 0.01, 0.01]])
+    nfev = np.array([4, 3, 4])  # the second run stopped after 3 evaluations (held afterwards)
+    np.testing.assert_array_equal(report.first_hits(gaps, 0.1), [3, 0, 1])
+    e, n = report.ert(gaps, nfev, 0.1)
+    assert n == 2 and e == pytest.approx((3 + 3 + 1) / 2)
+    e, n = report.ert(gaps, nfev, 1e-3)
+    assert n == 0 and math.isinf(e)
+
+
+def test_ecdf_counts_run_target_pairs():
+    gaps = np.array([[10.0, 1e-3], [1e-9, 1e-9]])
+    targets = np.array([1e-8, 1e-2, 1.0])
+    np.testing.assert_allclose(report.ecdf(gaps, targets), [(0 + 3) / 6, (2 + 3) / 6])
+
+
+def test_rank_sum_separates_and_ties():
+    a = np.arange(10.0)
+    assert report.rank_sum(a, a + 100.0) < 1e-3
+    assert report.rank_sum(a, a[::-1]) == pytest.approx(1.0)
+
+
+def test_fixed_budgets():
+    assert report.budgets_for(2000) == [50, 100, 200, 500, 1000, 2000]
+    assert report.budgets_for(300) == [50, 100, 200, 300]
+    assert report.budgets_for(20) == [20]
+
+
+def test_report_command_rewrites_report(tiny_sweep, capsys):
+    _, out, _ = tiny_sweep
+    (out / "report.md").unlink()
+    assert qcar_main(["report", str(out)]) == 0
+    assert (out / "report.md").is_file()
+    assert qcar_main(["report", str(out / "nowhere")]) == 2
+    assert "no config.json" in capsys.readouterr().err
+
+
+def test_cli_registers_bench_and_report():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    cli.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bench", "--jobs", "2", "--optimizers", "a,b", "--objectives", "HA", "--seeds", "3",
+                              "--budget", "10", "--scheduler", "tcp://h:1", "--out", "o"])
+    assert (args.jobs, args.optimizers, args.objectives, args.seeds, args.budget) == (2, ["a", "b"], ["HA"], 3, 10)
+    assert args.func is cli.cmd_bench
+    with pytest.raises(SystemExit):
+        parser.parse_args(["bench", "--jobs", "0"])
