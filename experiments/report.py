@@ -263,30 +263,31 @@ def _plot_problem(p: ProblemSpec, runs: dict[str, MethodRuns], budget: int, out_
         q1, med, q3 = np.percentile(np.maximum(mr.gaps, PLOT_FLOOR), [25, 50, 75], axis=0)
         (line,) = ax.loglog(n, med, label=f"{name} ({mr.n} runs)")
         ax.fill_between(n, q1, q3, color=line.get_color(), alpha=0.2, linewidth=0)
-    ax.set_xlabel("evaluations")
-    ax.set_ylabel("best-so-far gap (f - f_ref) / |f_ref|")
-    ax.set_title(f"{p.name}: median and IQR over runs")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small")
-    fig.tight_layout()
-    names.append(f"{p.name}-convergence.png")
-    fig.savefig(out_dir / names[-1], dpi=110)
-    plt.close(fig)
+    names.append(_finish(fig, ax, "best-so-far gap (f - f_ref) / |f_ref|", f"{p.name}: median and IQR over runs",
+                         out_dir / f"{p.name}-convergence.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for name, mr in runs.items():
         ax.semilogx(n, ecdf(mr.gaps), label=name)
     ax.set_ylim(-0.02, 1.02)
+    names.append(_finish(fig, ax, "fraction of (run, target) pairs reached",
+                         f"{p.name}: ECDF, {ECDF_TARGETS.size} targets 1e-8..1e2", out_dir / f"{p.name}-ecdf.png"))
+    return names
+
+
+def _finish(fig, ax, ylabel: str, title: str, path: pathlib.Path) -> str:
+    """Label (x: evaluations), grid, legend and save a figure; returns the file name."""
+    import matplotlib.pyplot as plt
+
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("fraction of (run, target) pairs reached")
-    ax.set_title(f"{p.name}: ECDF, {ECDF_TARGETS.size} targets 1e-8..1e2")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
-    names.append(f"{p.name}-ecdf.png")
-    fig.savefig(out_dir / names[-1], dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-    return names
+    return path.name
 
 
 def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
