@@ -41,13 +41,14 @@ def response_metrics(resp: Response, dt: float) -> dict[str, np.ndarray]:
 def output_metrics(a_t: np.ndarray, a_s: np.ndarray, sd: np.ndarray, td: np.ndarray, dt: float
                    ) -> dict[str, np.ndarray]:
     """Metrics from sampled head and sprung accelerations, suspension and tyre deflections ``(n, samples)``."""
+    a2 = a_t * a_t
     return {
-        "HA": 0.5 * trapezoid(a_t**2, dt),
-        "CF": crest_factor(a_t),
-        "SD": 0.5 * trapezoid(sd**2, dt),
-        "TD": 0.5 * trapezoid(td**2, dt),
-        "SMA": 0.5 * trapezoid(a_s**2, dt),
-        "VDV": trapezoid(a_t**4, dt) ** 0.25,
+        "HA": 0.5 * trapezoid(a2, dt),
+        "CF": np.abs(a_t).max(axis=-1) / np.sqrt(np.mean(a2, axis=-1)),  # crest_factor, reusing a_t^2
+        "SD": 0.5 * trapezoid(sd * sd, dt),
+        "TD": 0.5 * trapezoid(td * td, dt),
+        "SMA": 0.5 * trapezoid(a_s * a_s, dt),
+        "VDV": trapezoid(a2 * a2, dt) ** 0.25,
     }
 
 

@@ -45,33 +45,42 @@ def _phi12(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _recursion(mu: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``xi_k = mu xi_{k-1} + w_k``, ``xi_{-1} = 0``, along the last axis; ``mu`` (..., ), ``w`` (..., K)."""
+    """``xi_k = mu xi_{k-1} + w_k``, ``xi_{-1} = 0``, along the last axis; ``mu`` (...,), ``w`` (..., K).
+
+    Blocks of ``_BLOCK`` samples are swept all at once from a zero start, then each block adds the state
+    carried in from the one before it (``mu^(j+1)`` times it); only products by ``|mu| <= 1`` occur.
+    """
     K = w.shape[-1]
     nb = -(-K // _BLOCK)
-    wp = np.zeros(w.shape[:-1] + (nb * _BLOCK,), dtype=complex)
+    lead = w.shape[:-1]
+    wp = np.zeros(lead + (nb * _BLOCK,), dtype=complex)
     wp[..., :K] = w
-    wb = wp.reshape(w.shape[:-1] + (nb, _BLOCK))
-    # within each block, from zero (all blocks at once)
-    local = np.empty_like(wb)
-    local[..., 0] = wb[..., 0]
+    # sample-in-block index first, so each step of the sweep reads and writes contiguous memory
+    wb = np.moveaxis(wp.reshape(lead + (nb, _BLOCK)), -1, 0).copy()  # (BLOCK, ..., nb)
     m = mu[..., None]
     for j in range(1, _BLOCK):
-        local[..., j] = m * local[..., j - 1] + wb[..., j]
-    # carry the state across blocks
+        wb[j] += m * wb[j - 1]
+    carry = np.zeros(lead + (nb,), dtype=complex)  # state at the end of the previous block
     muB = mu**_BLOCK
-    carry = np.zeros(w.shape[:-1] + (nb,), dtype=complex)  # state at the end of the previous block
+    end = wb[-1]
     for b in range(1, nb):
-        carry[..., b] = muB * carry[..., b - 1] + local[..., b - 1, -1]
-    powers = mu[..., None] ** np.arange(1, _BLOCK + 1)  # mu^(j+1)
-    xi = local + carry[..., None] * powers[..., None, :]
-    return xi.reshape(w.shape[:-1] + (nb * _BLOCK,))[..., :K]
+        carry[..., b] = muB * carry[..., b - 1] + end[..., b - 1]
+    powers = mu[None, ...] ** np.arange(1, _BLOCK + 1).reshape((_BLOCK,) + (1,) * mu.ndim)  # mu^(j+1)
+    wb += powers[..., None] * carry[None]
+    return np.moveaxis(wb, 0, -1).reshape(lead + (nb * _BLOCK,))[..., :K]
 
 
 def _chunk_outputs(params: Params, X: np.ndarray, z_r: np.ndarray):
     md = modes(params, X)
-    lam, v = md.lam, md.v
+    # The response is real: a conjugate pair is twice the real part of its upper mode, so only the modes
+    # with Im(lam) >= 0 are run (weight 2 for a pair, 1 for a real mode; LAPACK orders pairs +Im first).
+    weight = np.where(md.lam.imag > 0, 2.0, np.where(md.lam.imag == 0, 1.0, 0.0))
+    order = np.argsort(-weight, axis=1, kind="stable")[:, : int((weight > 0).sum(axis=1).max())]
+    lam = np.take_along_axis(md.lam, order, axis=1)
+    v = np.take_along_axis(md.v, order[..., None], axis=1)
     dt = params.dt
-    b = params.k_y * v[..., IU] / md.den  # modal input gain (n, 8)
+    b = params.k_y * v[..., IU] / np.take_along_axis(md.den, order, axis=1)
+    b = b * np.take_along_axis(weight, order, axis=1)  # modal input gain (n, modes), pair weight folded in
     z = lam * dt
     phi1, phi2 = _phi12(z)
     beta0 = b * dt * (phi1 - phi2)
