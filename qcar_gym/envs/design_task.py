@@ -57,8 +57,8 @@ class DesignTask:
     mixed_info : bool
         Report ``J_mixed`` and the ideal point in the step info even when the objective is an individual one.
         That needs the ideal point of the episode's problem: free for the paper preset on the step road (package
-        cache), otherwise computed once by the reference solver and memoised (tens of seconds on the step road
-        with overrides, minutes on the bump or an ISO road). Set ``False`` to keep individual objectives cheap.
+        cache), otherwise computed once by the reference solver and memoised (about 10 s on the step road
+        with overrides, 1 to 1.5 min on the bump or an ISO road). Set ``False`` to keep individual objectives cheap.
         Ignored (always on) for ``objective="mixed"``.
     preset : str
         Parameter preset of :func:`qcar_gym.make_problem` (``"paper"``).

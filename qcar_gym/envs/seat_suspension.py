@@ -64,8 +64,8 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
       arguments (:func:`qcar_gym.make_road`); ``road_kwargs={"seed": s}`` fixes an ISO road.
     * ``mixed_info``: see Info. The ideal point of a problem other than the paper preset on the step road is not
       cached in the package: the reference solver computes it on first use and memoises it in the process. That
-      is expensive -- about 30 s for the step road with an override, minutes for the bump, and minutes for
-      EVERY new random ISO road with ``objective="mixed"`` (each episode draws a new road). Individual objectives
+      is expensive -- about 10 s for the step road with an override, 1 to 1.5 min for the bump or an ISO road,
+      and that again for EVERY new random ISO road with ``objective="mixed"`` (each episode draws a new road). Individual objectives
       with ``mixed_info=False`` are cheap (one simulation per step).
     * ``**overrides``: any preset override of :func:`qcar_gym.make_problem` (``m, m_s, m_u, k_y, c_t, k_t,
       h, T, dt, bounds, ...``); unknown names raise ``ValueError``.
