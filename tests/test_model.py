@@ -246,3 +246,31 @@ def test_bad_roads_and_objectives():
         BumpRoad(speed=-1)
     with pytest.raises(ValueError, match="unknown objective"):
         qcar_gym.make_problem().objective("comfort")
+
+
+def test_ill_conditioned_fallback_gives_the_same_metrics(paper, monkeypatch):
+    """Designs above the eigenvalue-condition limit take the sampled-response path; force it for all."""
+    import qcar_gym.road_metrics as road_metrics_module
+    import qcar_gym.step_metrics as step_metrics_module
+
+    X = random_designs(paper, 6, seed=13)
+    p_short = paper.replace(T=1.0)
+    z_r = BumpRoad().profile(p_short.t, p_short.h)
+    fast_step = step_metrics(paper, X)
+    fast_road = road_metrics_module.road_metrics(p_short, X, z_r)
+    monkeypatch.setattr(step_metrics_module, "COND_LIMIT", 0.0)
+    monkeypatch.setattr(road_metrics_module, "COND_LIMIT", 0.0)
+    simulated = []
+
+    def counting_simulate(params, designs, road):
+        simulated.append(len(designs))
+        return simulate(params, designs, road)
+
+    monkeypatch.setattr(step_metrics_module, "simulate", counting_simulate)
+    monkeypatch.setattr(road_metrics_module, "simulate", counting_simulate)
+    slow_step = step_metrics(paper, X)
+    slow_road = road_metrics_module.road_metrics(p_short, X, z_r)
+    assert sum(simulated) == 2 * len(X)  # every design went through the sampled response, in both paths
+    for k in METRICS:
+        np.testing.assert_allclose(slow_step[k], fast_step[k], rtol=1e-6, err_msg=k)
+        np.testing.assert_allclose(slow_road[k], fast_road[k], rtol=1e-8, err_msg=k)
