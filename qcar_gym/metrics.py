@@ -28,9 +28,9 @@ def trapezoid(y: np.ndarray, dt: float) -> np.ndarray:
     return dt * (y.sum(axis=-1) - 0.5 * (y[..., 0] + y[..., -1]))
 
 
-def crest_factor(a: np.ndarray) -> np.ndarray:
-    """Peak over RMS along the last axis."""
-    return np.abs(a).max(axis=-1) / np.sqrt(np.mean(a * a, axis=-1))
+def crest_factor(a: np.ndarray, a2: np.ndarray | None = None) -> np.ndarray:
+    """Peak over RMS along the last axis (``a2``: ``a * a`` if already computed)."""
+    return np.abs(a).max(axis=-1) / np.sqrt(np.mean(a * a if a2 is None else a2, axis=-1))
 
 
 def response_metrics(resp: Response, dt: float) -> dict[str, np.ndarray]:
@@ -44,7 +44,7 @@ def output_metrics(a_t: np.ndarray, a_s: np.ndarray, sd: np.ndarray, td: np.ndar
     a2 = a_t * a_t
     return {
         "HA": 0.5 * trapezoid(a2, dt),
-        "CF": np.abs(a_t).max(axis=-1) / np.sqrt(np.mean(a2, axis=-1)),  # crest_factor, reusing a_t^2
+        "CF": crest_factor(a_t, a2),
         "SD": 0.5 * trapezoid(sd * sd, dt),
         "TD": 0.5 * trapezoid(td * td, dt),
         "SMA": 0.5 * trapezoid(a_s * a_s, dt),

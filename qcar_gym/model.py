@@ -22,9 +22,13 @@ def as_designs(X, params: Params | None = None, *, check_box: bool = True) -> np
     designs outside ``params.bounds`` (nothing is clipped).
     """
     try:
-        arr = np.asarray(X, dtype=float)
+        raw = np.asarray(X)
     except (TypeError, ValueError):
-        raise ValueError(f"designs must be numeric of shape (n, 4) or (4,) ordered {DESIGN_NAMES}") from None
+        raw = np.asarray([], dtype=object)
+    if raw.dtype.kind not in "iuf":  # no strings, booleans or objects: nothing is coerced
+        raise ValueError(f"designs must be numeric (int or float) of shape (n, 4) or (4,) ordered {DESIGN_NAMES}, "
+                         f"got dtype {raw.dtype}")
+    arr = raw.astype(float)
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 4 or arr.shape[0] == 0:

@@ -18,6 +18,11 @@ from .model import first_order_matrix, mass_stiffness_damping
 from .params import Params
 
 
+#: Designs with an eigenvalue condition number above this are evaluated on the 8x8 sampled response instead
+#: of modal sums (near-repeated modes, where modal sums would lose digits).
+COND_LIMIT = 1e6
+
+
 @dataclass(frozen=True)
 class Modes:
     """``lam`` (n, 8) eigenvalues, ``v`` (n, 8, 4) mode shapes (unit 2-norm), ``Mv``, ``Kv`` (n, 8, 4) the

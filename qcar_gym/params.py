@@ -23,7 +23,10 @@ _C_C_RANGE = (131.59, 1_649.3)
 
 
 def positive_finite(name: str, value: float) -> float:
-    """``value`` as a float, or ``ValueError`` naming ``name`` unless it is finite and > 0."""
+    """``value`` as a float, or ``ValueError`` naming ``name`` unless it is a finite number > 0 (not a bool or
+    a string: nothing is coerced)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -93,6 +96,14 @@ class Params:
                     f"bounds for {name} must be finite with 0 < lo < hi, got [{float(lo)!r}, {float(hi)!r}]"
                 )
         object.__setattr__(self, "bounds", tuple((float(lo), float(hi)) for lo, hi in arr))
+        # The classic designs (Table 1) use the classic suspension: it must be a design of the box.
+        for i, f in ((2, "k_s_classic"), (3, "c_s_classic")):
+            lo, hi = self.bounds[i]
+            if not lo <= getattr(self, f) <= hi:
+                raise ValueError(
+                    f"{f}={getattr(self, f)!r} is outside the bounds of {DESIGN_NAMES[i]} [{lo!r}, {hi!r}]; "
+                    f"the classic designs need it inside the box: pass {f} inside the bounds too"
+                )
 
     # Derived quantities -------------------------------------------------------------------------
     @property

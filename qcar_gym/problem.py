@@ -144,9 +144,16 @@ class Problem:
 
     @functools.cached_property
     def _fingerprint(self) -> str:
-        payload = json.dumps(
-            {"params": self.params.to_dict(), "road": repr(self.road), "solver": SOLVER_VERSION}, sort_keys=True
-        )
+        # Equal problems hash equal: the step's height is params.h unless the road sets it, and h means
+        # nothing on other roads.
+        params = self.params.to_dict()
+        if isinstance(self.road, StepRoad):
+            params["h"] = self.road.h if self.road.h is not None else self.params.h
+            road = "step"
+        else:
+            params["h"] = None
+            road = repr(self.road)
+        payload = json.dumps({"params": params, "road": road, "solver": SOLVER_VERSION}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 

@@ -31,6 +31,12 @@ class ReferenceResult:
     nfev: int
     starts: list = field(default_factory=list, repr=False)  # (x, fun) of every polished start
 
+    def __post_init__(self) -> None:
+        # results are memoised and shared: make the design read-only so no caller can alter the cache
+        x = np.array(self.x, dtype=float)
+        x.setflags(write=False)
+        object.__setattr__(self, "x", x)
+
 
 def _grid_local_minima(F: np.ndarray) -> np.ndarray:
     """Flat indices of grid points no worse than any neighbour (incl. diagonals), best first."""

@@ -15,11 +15,11 @@ import numpy as np
 
 from .metrics import output_metrics, response_metrics
 from .model import IS, IT, IU
+from . import modes as _modes_module
 from .modes import modes
 from .params import Params
 from .simulate import simulate
 
-COND_LIMIT = 1e6
 _CHUNK = 8  # designs per chunk: small arrays stay in cache (measured faster than 64)
 _BLOCK = 64  # samples per block of the recursion
 
@@ -107,7 +107,7 @@ def road_metrics(params: Params, X: np.ndarray, z_r: np.ndarray) -> dict[str, np
         Xc = X[i : i + _CHUNK]
         y, cond = _chunk_outputs(params, Xc, z_r)
         out = output_metrics(y[:, 0], y[:, 1], y[:, 2], y[:, 3], params.dt)
-        bad = np.flatnonzero(~(cond < COND_LIMIT))
+        bad = np.flatnonzero(~(cond < _modes_module.COND_LIMIT))
         if bad.size:
             slow = response_metrics(simulate(params, Xc[bad], z_r), params.dt)
             for key in out:

@@ -24,13 +24,12 @@ import numpy as np
 
 from .metrics import METRICS, response_metrics
 from .model import IS, IT, IU
+from . import modes as _modes_module
 from .modes import modes
 from .params import Params
 from .roads import StepRoad
 from .simulate import simulate
 
-#: Designs with an eigenvalue condition number above this use the sampled-response path.
-COND_LIMIT = 1e6
 _BLOCK_SAMPLES = 4096  # peak search: samples x designs evaluated per block (a small batch takes long blocks)
 _BLOCK = 32  # shortest block [samples] of the peak search
 
@@ -185,7 +184,7 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None) -> dict[
             a4[rows] = ((r2[rows][:, U] * r2[rows][:, V] * E4) @ weights).real
     out["VDV"] = np.maximum(a4, 0.0) ** 0.25
 
-    bad = np.flatnonzero(~(cond.max(axis=1) < COND_LIMIT))
+    bad = np.flatnonzero(~(cond.max(axis=1) < _modes_module.COND_LIMIT))
     if bad.size:
         resp = simulate(params, X[bad], StepRoad(h).profile(params.t, h))
         slow = response_metrics(resp, params.dt)

@@ -20,7 +20,7 @@ from qcar_gym.envs.context import CONTEXT_FIELDS
 from qcar_gym.envs.spaces import ACTION_TOLERANCE, action_to_design, design_to_action
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
-PAPER_J_MIXED = 0.32136980259  # PROBLEM.md reference optimum of the paper preset
+PAPER_J_MIXED = qcar_gym.make_problem("paper").reference("mixed").fun  # the reference solver's optimum
 PAPER = qcar_gym.make_problem("paper")
 #: Cheap, non-default scenarios (individual objective, no ideal point needed).
 CHEAP_SCENARIOS = [

@@ -37,7 +37,7 @@ def ivp_series(params: Params, x: np.ndarray, road) -> dict[str, np.ndarray]:
         return [vt, vp, vs, vu, ft / p.m_t, fp / p.m_p, fs / p.m_s, fu / p.m_u]
 
     scale = max(np.abs(z_r_samples).max(), 1e-3)
-    # The road has a kink at every sample, so integrate sample interval by sample interval.
+    # The road has a kink at every sample: max_step = dt keeps every step inside one or two sample intervals.
     sol = solve_ivp(rhs, (0, p.T), np.zeros(8), method="DOP853", t_eval=t_s, rtol=1e-12, atol=1e-15 * scale,
                     max_step=p.dt)
     y = sol.y
@@ -220,6 +220,24 @@ def test_invalid_grid_and_bounds():
         make_params("nope")
 
 
+def test_nothing_is_coerced():
+    with pytest.raises(ValueError, match="m must be a positive finite number, got True"):
+        make_params(m=True)
+    with pytest.raises(ValueError, match="k_y"):
+        make_params(k_y="160000")
+    with pytest.raises(ValueError, match="dtype"):
+        qcar_gym.make_problem().evaluate(["2500", "131.59", "16000", "980"])
+    with pytest.raises(ValueError, match="seed"):
+        ISO8608Road(seed=True)
+
+
+def test_classic_suspension_must_lie_in_an_overridden_box():
+    box = [[2500, 20000], [131.59, 1649.3], [8000, 12000], [490, 1470]]
+    with pytest.raises(ValueError, match=r"k_s_classic=16000.0 is outside the bounds of k_s \[8000.0, 12000.0\]"):
+        make_params(bounds=box)
+    assert make_params(bounds=box, k_s_classic=10000.0).classic["lower"][2] == 10000.0
+
+
 def test_evaluate_rejects_bad_designs():
     prob = qcar_gym.make_problem("paper")
     x = prob.classic["lower"]
@@ -258,8 +276,9 @@ def test_ill_conditioned_fallback_gives_the_same_metrics(paper, monkeypatch):
     z_r = BumpRoad().profile(p_short.t, p_short.h)
     fast_step = step_metrics(paper, X)
     fast_road = road_metrics_module.road_metrics(p_short, X, z_r)
-    monkeypatch.setattr(step_metrics_module, "COND_LIMIT", 0.0)
-    monkeypatch.setattr(road_metrics_module, "COND_LIMIT", 0.0)
+    import qcar_gym.modes
+
+    monkeypatch.setattr(qcar_gym.modes, "COND_LIMIT", 0.0)
     simulated = []
 
     def counting_simulate(params, designs, road):

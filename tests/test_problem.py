@@ -40,6 +40,15 @@ def test_ideal_point_rederived_matches_cache(prob):
         assert fresh.fun == pytest.approx(prob.ideal[key], rel=1e-6), key
 
 
+def test_other_reference_optima_rederived_match_cache(prob):
+    """SMA and the mixed optimum (Table 1's other rows) re-derived too (mixed with the ideal point above)."""
+    for key in ("SMA", "mixed"):
+        fresh = prob.solve_reference(key)
+        cached = prob.reference(key)
+        assert fresh.fun == pytest.approx(cached.fun, rel=1e-6), key
+        np.testing.assert_allclose(fresh.x, cached.x, rtol=1e-3, err_msg=key)
+
+
 def test_ideal_point_not_beaten_by_dense_random_sample(prob):
     X = prob.bounds[:, 0] + np.random.default_rng(1).random((40_000, 4)) * np.ptp(prob.bounds, axis=1)
     corners = np.array(np.meshgrid(*prob.bounds, indexing="ij")).reshape(4, -1).T
@@ -51,6 +60,11 @@ def test_ideal_point_not_beaten_by_dense_random_sample(prob):
     ref = prob.reference("mixed")
     assert prob.objective("mixed")(np.vstack([X, corners])).min() >= ref.fun * (1 - 1e-9)
     assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-9)
+
+
+def test_reference_results_are_read_only(prob):
+    with pytest.raises(ValueError, match="read-only"):
+        prob.reference("HA").x[0] = 1.0
 
 
 def test_reference_optima_lie_in_box(prob):
@@ -85,5 +99,8 @@ def test_overrides_flow_through(prob):
     assert heavy.metrics(x)["HA"][0] != pytest.approx(prob.metrics(x)["HA"][0], rel=1e-3)
     with pytest.raises(ValueError, match="outside"):
         heavy.metrics(prob.classic["upper"])
-    # a new parameter set must not use the paper's cached ideal point
+    # a new parameter set must not use the paper's cached ideal point; the same problem spelled otherwise does
     assert heavy.fingerprint() != prob.fingerprint()
+    assert qcar_gym.make_problem(road=qcar_gym.StepRoad(h=0.02)).fingerprint() == prob.fingerprint()
+    assert qcar_gym.make_problem(road=qcar_gym.StepRoad(h=0.05)).fingerprint() == \
+        qcar_gym.make_problem(h=0.05).fingerprint() != prob.fingerprint()

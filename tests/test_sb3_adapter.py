@@ -118,7 +118,8 @@ def test_ppo_trains_on_the_adapter():
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (8, 4) and np.isfinite(action).all()
     _, rewards, dones, _ = venv.step(np.clip(action, -1, 1))
-    assert dones.all() and (rewards <= -0.32136980259 * (1 - 1e-9)).all()  # no design beats the optimum
+    optimum = qcar_gym.make_problem("paper").reference("mixed").fun
+    assert dones.all() and (rewards <= -optimum * (1 - 1e-9)).all()  # no design beats the optimum
 
 
 def test_seed_makes_action_sampling_reproducible():

@@ -38,7 +38,7 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     ``reward = -J(x)`` for the design ``x`` of the action, where ``J`` is the chosen objective: ``"mixed"``
     (default) ``J_mixed = sum_i ((J_i - J_i*) / J_i*)^2`` over ``HA, CF, SD, TD`` with the ideal point ``J_i*``
     of the episode's problem, or one of ``"HA"``, ``"CF"``, ``"SD"``, ``"TD"``, ``"SMA"``. The best reward of the
-    paper scenario is ``-0.32136980259`` at ``x = (2500, 145.868, 8000, 1470)``.
+    paper scenario is ``-0.3213698026`` at ``x = (2500, 145.868, 8000, 1470)``.
 
     ## Starting State
     There is no dynamic state: ``reset`` returns the context. On a random ISO 8608 road (``road="iso8608"``
