@@ -6,6 +6,7 @@ import contextlib
 import dataclasses
 import numbers
 import random
+import threading
 
 import numpy as np
 
@@ -110,9 +111,22 @@ def plan_budget(budget: int, options: RLOptions) -> RLPlan:
                   final=budget - updates * per_update)
 
 
+# SB3 seeds and draws from process-wide random states (numpy, python, torch) and torch's thread count is
+# process-wide too: RL runs in threads of one process (a Dask worker's, say) take turns, so each run sees
+# only its own seed and leaves the caller's state as it found it.
+_GLOBAL_STATE_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def _torch_sandbox():
-    """One torch thread, and numpy/python/torch global RNG states restored afterwards (SB3 seeds them)."""
+    """One RL run at a time per process: one torch thread, and the numpy/python/torch global RNG states
+    restored afterwards (SB3 seeds them)."""
+    with _GLOBAL_STATE_LOCK, _saved_global_state():
+        yield
+
+
+@contextlib.contextmanager
+def _saved_global_state():
     import torch
 
     np_state, py_state, th_state, threads = np.random.get_state(), random.getstate(), torch.get_rng_state(), \

@@ -77,12 +77,36 @@ def test_same_seed_same_history_and_generator_seed(name):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_no_global_random_state_used(name):
+    import random
+
+    import torch
+
     state = np.random.get_state()
     a = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
     np.random.seed(12345)  # a different global state must not change the run
+    before = (np.random.get_state()[1].copy(), random.getstate(), torch.get_rng_state().clone())
     b = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
     np.testing.assert_array_equal(a.history.X, b.history.X)
+    # ... and the run leaves the caller's global states as they were
+    np.testing.assert_array_equal(np.random.get_state()[1], before[0])
+    assert random.getstate() == before[1]
+    assert torch.equal(torch.get_rng_state(), before[2])
     np.random.set_state(state)
+
+
+def test_runs_in_threads_of_one_process_match_sequential_runs():
+    """Two runs at once in one process (as in a threaded Dask worker) give their sequential histories."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(name, seed):
+        return optimizers.minimize(name, sphere, SPHERE_BOX, budget=80, seed=seed, **fast(name)).history.X
+
+    jobs = [("rl", 1), ("rl", 2), ("cmaes", 3), ("ga", 4)]
+    sequential = [run(*job) for job in jobs]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        threaded = list(pool.map(lambda job: run(*job), jobs))
+    for job, s, t in zip(jobs, sequential, threaded):
+        np.testing.assert_array_equal(s, t, err_msg=str(job))
 
 
 def _median_best(name, budget, seeds, **opts):
