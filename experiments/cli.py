@@ -1,8 +1,9 @@
 """``qcar bench`` and ``qcar report`` (the benchmark runner and its report).
 
-``qcar bench`` exits with the number of failed runs, capped at 100 (0 when every run succeeded). Note that a
-usage or config error also exits with 2 (argparse / ``qcar``'s ``ValueError`` handling) and prints a message, and
-Ctrl-C exits with 130 after the runs in progress finish (rerun the same command to resume).
+``qcar bench`` exits with the number of failed runs, capped at 63 (0 when every run succeeded); a usage or config
+error exits with 64, an unreachable Dask scheduler with 69, a report that cannot be written after the sweep with
+70, and Ctrl-C with 130: the runs in progress are interrupted, every finished one is kept (rerun the same
+command to resume).
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+
+from qcar_gym.cli import EXIT_INTERRUPTED, EXIT_SOFTWARE, EXIT_UNAVAILABLE
 
 
 def _names(text: str) -> list[str]:
@@ -30,7 +33,7 @@ def _positive(text: str) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Run (or resume) a sweep, rebuild ``summary.csv``, write the report; exit status = failed runs (<= 100)."""
+    """Run (or resume) a sweep, rebuild ``summary.csv``, write the report; exit status = failed runs (<= 63)."""
     from .config import load_config, with_overrides
     from .report import write_report
     from .runner import run_sweep
@@ -45,8 +48,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"qcar bench: interrupted; finished runs are kept in {config.out}: rerun the same command to "
               "resume", file=sys.stderr)
-        return 130
-    report = write_report(result.out_dir)
+        return EXIT_INTERRUPTED
+    except OSError as exc:  # distributed.Client: scheduler unreachable (TimeoutError is an OSError)
+        print(f"qcar bench: cannot reach the Dask scheduler {args.scheduler!r}: {exc}", file=sys.stderr)
+        return EXIT_UNAVAILABLE
+    try:
+        report = write_report(result.out_dir)
+    except Exception as exc:  # noqa: BLE001 - the runs are done and kept; say what failed, distinctly
+        print(f"qcar bench: {result.n_runs} runs done ({result.n_failed} failed), but the report failed: "
+              f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_SOFTWARE
     print(f"{result.n_runs} runs ({result.n_skipped} already finished, {result.n_ran} run now) in "
           f"{result.wall_s:.1f} s; {result.n_failed} failed")
     print(f"summary: {result.out_dir / 'summary.csv'}")
@@ -67,7 +78,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "bench", help="run the optimiser benchmark (resumable) and write summary.csv and report.md",
         description="Run every (problem, optimiser, seed) of a config. Finished runs are skipped on rerun. "
-                    "Exit status: the number of failed runs, at most 100 (0 if none).")
+                    "Exit status: the number of failed runs, at most 63 (0 if none); 64 usage or config error, "
+                    "69 scheduler unreachable, 70 report failed, 130 interrupted.")
     p.add_argument("--config", default=None, help="TOML config (default: the packaged experiments/configs/default.toml)")
     p.add_argument("--out", default=None, help="output folder (default: the config's experiment.out)")
     p.add_argument("--jobs", type=_positive, default=None,

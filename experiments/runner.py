@@ -42,7 +42,7 @@ SUMMARY_COLUMNS: tuple[str, ...] = (
     "f_ref", "gap", "k_c", "c_c", "k_s", "c_s", "wall_s", "error",
 )
 #: Largest exit status ``qcar bench`` returns (the number of failed runs, capped).
-MAX_EXIT_STATUS = 100
+MAX_EXIT_STATUS = 63  # 64 and up are qcar's own error statuses (qcar_gym.cli)
 _VERSIONED = ("qcar-gym", "numpy", "scipy", "gymnasium", "stable-baselines3", "cma", "torch", "dask",
               "distributed", "tqdm", "matplotlib")
 
@@ -273,7 +273,7 @@ class SweepResult:
 
     @property
     def exit_status(self) -> int:
-        """``min(n_failed, 100)``: 0 when every run succeeded."""
+        """``min(n_failed, 63)``: 0 when every run succeeded."""
         return min(self.n_failed, MAX_EXIT_STATUS)
 
 

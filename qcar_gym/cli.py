@@ -8,6 +8,21 @@ import sys
 
 import numpy as np
 
+#: Exit statuses of ``qcar`` (sysexits.h codes, so that ``qcar bench``'s count of failed runs, 0..63, never
+#: collides with them).
+EXIT_USAGE = 64  # bad arguments, config or input value
+EXIT_UNAVAILABLE = 69  # e.g. the Dask scheduler cannot be reached
+EXIT_SOFTWARE = 70  # an internal step failed after the work was done (e.g. writing the report)
+EXIT_INTERRUPTED = 130  # Ctrl-C
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with ``qcar``'s usage exit status (argparse's own is 2, a valid count of failed runs)."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .problem import make_problem
@@ -44,7 +59,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="qcar", description=__doc__)
+    parser = _Parser(prog="qcar", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("evaluate", help="every metric and J_mixed of one design (paper preset, step road)")
@@ -74,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except ValueError as exc:
         print(f"qcar: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ def test_evaluate_json(capsys):
 
 
 def test_evaluate_outside_box_is_a_clear_error(capsys):
-    assert main(["evaluate", "100", "131.59", "16000", "980"]) == 2
+    assert main(["evaluate", "100", "131.59", "16000", "980"]) == 64  # EX_USAGE
     err = capsys.readouterr().err
     assert "k_c=100.0 is outside the design box [2500.0, 20000.0]" in err
 

@@ -232,7 +232,7 @@ def test_failing_optimiser_is_recorded_not_fatal(tmp_path):
 
 def test_exit_status_is_capped():
     r = runner.SweepResult(out_dir=pathlib.Path("."), n_runs=500, n_skipped=0, n_ran=500, n_failed=321, wall_s=1.0)
-    assert r.exit_status == runner.MAX_EXIT_STATUS == 100
+    assert r.exit_status == runner.MAX_EXIT_STATUS == 63
 
 
 def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
@@ -289,7 +289,7 @@ def test_report_command_rewrites_report(tiny_sweep, capsys):
     (out / "report.md").unlink()
     assert qcar_main(["report", str(out)]) == 0
     assert (out / "report.md").is_file()
-    assert qcar_main(["report", str(out / "nowhere")]) == 2
+    assert qcar_main(["report", str(out / "nowhere")]) == 64  # EX_USAGE
     assert "no config.json" in capsys.readouterr().err
 
 
@@ -304,3 +304,13 @@ def test_cli_registers_bench_and_report():
     assert args.func is cli.cmd_bench
     with pytest.raises(SystemExit):
         parser.parse_args(["bench", "--jobs", "0"])
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        status = qcar_main(["bench", "--scheduler", "tcp://127.0.0.1:1", "--optimizers", "random", "--objectives",
+                            "mixed", "--seeds", "1", "--budget", "5", "--out", str(tmp_path / "o"), "--no-progress"])
+    assert status == 69  # EX_UNAVAILABLE, not a count of failed runs
+    assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in capsys.readouterr().err
