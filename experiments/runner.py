@@ -27,6 +27,7 @@ import platform
 import sys
 import time
 import traceback
+from concurrent.futures.process import BrokenProcessPool
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -294,24 +295,46 @@ def _failure_row(run: RunSpec, out_dir: pathlib.Path, exc: BaseException) -> dic
     return row
 
 
+def _spawn_pool(workers: int) -> ProcessPoolExecutor:
+    # spawn: workers start clean (no inherited torch/OpenMP state); they import the packages themselves.
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
 def _iter_local(pending: list[RunSpec], out_dir: pathlib.Path, jobs: int):
     if jobs == 1:
         for run in pending:
             yield run, execute_run(run, out_dir)
         return
-    # spawn: workers start clean (no inherited torch/OpenMP state); they import the packages themselves.
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
-    try:
-        futures = {pool.submit(execute_run, run, out_dir): run for run in pending}
-        for fut in as_completed(futures):
-            run = futures[fut]
-            try:
-                row = fut.result()
-            except Exception as exc:  # worker crashed (e.g. killed): record, go on
-                row = _failure_row(run, out_dir, exc)
+    queue = list(pending)
+    while queue:
+        lost: list[RunSpec] = []  # runs the pool could not finish because a worker died (killed, OOM, segfault)
+        pool = _spawn_pool(jobs)
+        try:
+            futures = {pool.submit(execute_run, run, out_dir): run for run in queue}
+            for fut in as_completed(futures):
+                run = futures[fut]
+                try:
+                    row = fut.result()
+                except BrokenProcessPool:
+                    lost.append(run)
+                    continue
+                except Exception as exc:  # noqa: BLE001 - anything else from the worker: record, go on
+                    row = _failure_row(run, out_dir, exc)
+                yield run, row
+        finally:  # on Ctrl-C: drop queued runs at once; finished runs are already on disk
+            pool.shutdown(wait=True, cancel_futures=True)
+        # The executor starts calls in submission order, at most jobs + 1 at a time, so the run that killed its
+        # worker is among the first jobs + 1 lost ones: run those alone (a crash there is that run's own
+        # failure) and give the rest a fresh pool.
+        lost.sort(key=queue.index)
+        suspects, queue = lost[: jobs + 1], lost[jobs + 1 :]
+        for run in suspects:
+            with _spawn_pool(1) as solo:
+                try:
+                    row = solo.submit(execute_run, run, out_dir).result()
+                except Exception as exc:  # noqa: BLE001 - this run's own worker died: record, go on
+                    row = _failure_row(run, out_dir, exc)
             yield run, row
-    finally:  # on Ctrl-C: drop queued runs at once; finished runs are already on disk
-        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _iter_dask(pending: list[RunSpec], out_dir: pathlib.Path, scheduler: str):

@@ -314,3 +314,24 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
                             "mixed", "--seeds", "1", "--budget", "5", "--out", str(tmp_path / "o"), "--no-progress"])
     assert status == 69  # EX_UNAVAILABLE, not a count of failed runs
     assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in capsys.readouterr().err
+
+
+def execute_or_die(run, out_dir):
+    """A run whose worker process dies (as if killed or out of memory) for one run, the real run otherwise."""
+    import os
+
+    if run.optimizer.name == "random" and run.seed_index == 0 and run.problem.objective == "mixed":
+        os._exit(3)
+    return runner.execute_run(run, out_dir)
+
+
+def test_a_dead_worker_fails_only_its_own_run(tmp_path, monkeypatch):
+    config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
+    monkeypatch.setattr(runner, "execute_run", execute_or_die)  # pickled by name: the workers import this module
+    res = runner.run_sweep(config, jobs=2, progress=False)
+    rows = _rows(tmp_path / "out")
+    failed = [r for r in rows if r["error"]]
+    assert res.n_failed == 1 and len(failed) == 1
+    assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
+    assert "BrokenProcessPool" in failed[0]["error"]
+    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 8
