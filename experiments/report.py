@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from qcar_gym.fileio import atomic_savefig, atomic_write_text
+
 from .config import ExperimentConfig, ProblemSpec, read_saved_config
 from .runner import plan_runs, read_result, read_trace, run_paths
 
@@ -285,7 +287,7 @@ def _finish(fig, ax, ylabel: str, title: str, path: pathlib.Path) -> str:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_savefig(fig, path, dpi=110)
     plt.close(fig)
     return path.name
 
@@ -330,7 +332,6 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
                   "", "Tracebacks: the `traceback` field of each run's `runs/<problem>/<optimizer>/seed-<k>.json`.",
                   ""]
     path = out_dir / "report.md"
-    from .runner import atomic_write_text
 
     atomic_write_text(path, "\n".join(lines))
     return path

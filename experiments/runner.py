@@ -35,6 +35,8 @@ from importlib import metadata
 
 import numpy as np
 
+from qcar_gym.fileio import atomic_write_bytes, atomic_write_text
+
 from .config import ExperimentConfig, OptimizerSpec, ProblemSpec
 
 #: Columns of ``summary.csv`` in order.
@@ -100,21 +102,6 @@ def plan_runs(config: ExperimentConfig) -> list[RunSpec]:
 
 
 # Files ----------------------------------------------------------------------------------------------------------
-def _atomic_write_bytes(path: pathlib.Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path: str | pathlib.Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace`` (never half-written)."""
-    _atomic_write_bytes(pathlib.Path(path), text.encode())
-
-
 def run_paths(run: RunSpec, out_dir: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path]:
     """The run's result (``.json``) and trace (``.npz``) paths in ``out_dir``."""
     base = out_dir / "runs" / run.stem
@@ -188,7 +175,7 @@ def execute_run(run: RunSpec, out_dir: str | pathlib.Path) -> dict:
         f_ref = float(prob.reference(run.problem.objective).fun)
         buf = io.BytesIO()
         np.savez(buf, index=np.arange(1, f.size + 1), f=f, best=best, X=X)
-        _atomic_write_bytes(npz_path, buf.getvalue())
+        atomic_write_bytes(npz_path, buf.getvalue())
         x = np.asarray(res.x, dtype=float)
         row.update(nfev=int(res.nfev), best_f=float(res.fun), f_ref=f_ref,
                    gap=(float(res.fun) - f_ref) / abs(f_ref), wall_s=wall,
@@ -387,11 +374,13 @@ def run_sweep(config: ExperimentConfig, *, jobs: int = 1, scheduler: str | None 
     with tqdm(total=len(runs), initial=len(runs) - len(pending), desc="qcar bench", unit="run",
               disable=not progress, dynamic_ncols=True) as bar:
         it = _iter_dask(pending, out_dir, scheduler) if scheduler else _iter_local(pending, out_dir, jobs)
-        for run, row in it:
-            n_failed_now += row["error"] is not None
-            bar.set_postfix_str(f"failed={n_failed_now}", refresh=False)
-            bar.update(1)
-    write_summary(config, out_dir)
+        try:
+            for run, row in it:
+                n_failed_now += row["error"] is not None
+                bar.set_postfix_str(f"failed={n_failed_now}", refresh=False)
+                bar.update(1)
+        finally:  # also after Ctrl-C: the summary then lists the runs finished so far
+            write_summary(config, out_dir)
     n_failed = sum(1 for r in collect_rows(config, out_dir) if r["error"] is not None)
     return SweepResult(out_dir=out_dir, n_runs=len(runs), n_skipped=len(runs) - len(pending), n_ran=len(pending),
                        n_failed=n_failed, wall_s=time.perf_counter() - t0)

@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from .fileio import atomic_write_text
 from .metrics import METRICS, MIXED_TERMS, mixed_objective
 from .model import as_designs
 from .params import DESIGN_NAMES, Params, make_params
@@ -192,7 +193,7 @@ def write_reference_cache(path=None, progress=print) -> str:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {prob.fingerprint(): entry}
-    path.write_text(json.dumps(data, indent=1) + "\n")
+    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
     _load_cache.cache_clear()
     return str(path)
 

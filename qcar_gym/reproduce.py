@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import csv
+import io
 import pathlib
 
 import numpy as np
 
+from .fileio import atomic_savefig, atomic_write_text
 from .metrics import METRICS, force_frequency_response, to_db
 from .problem import Problem, make_problem
 
@@ -71,7 +73,7 @@ def _figures(prob: Problem, out: pathlib.Path) -> list[pathlib.Path]:
     def save(fig, name):
         p = out / name
         fig.tight_layout()
-        fig.savefig(p, dpi=120)
+        atomic_savefig(fig, p, dpi=120)
         plt.close(fig)
         paths.append(p)
 
@@ -118,15 +120,16 @@ def reproduce(out: str | pathlib.Path = "paper_out", prob: Problem | None = None
     out.mkdir(parents=True, exist_ok=True)
     rows = table1(prob)
     md = out / "table1.md"
-    md.write_text(
+    atomic_write_text(md,
         "# Table 1 - spring and damping coefficients with CF and VDV for each objective\n\n"
         f"Paper preset, road step h = {prob.params.h:g} m, T = {prob.params.T:g} s, dt = {prob.params.dt:g} s. "
         "Each optimum is the project's deterministic reference solver's global minimum over the design box.\n\n"
         + table_markdown(rows)
     )
     csv_path = out / "table1.csv"
-    with csv_path.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(csv_path, buf.getvalue())
     return [md, csv_path, *_figures(prob, out)]
