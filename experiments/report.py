@@ -31,7 +31,7 @@ import numpy as np
 from qcar_gym.fileio import atomic_savefig, atomic_write_text
 
 from .config import ExperimentConfig, ProblemSpec, read_saved_config
-from .runner import plan_runs, read_result, read_trace, run_paths
+from .runner import load_references, plan_runs, read_result, read_trace, run_paths
 
 FIXED_BUDGETS: tuple[int, ...] = (50, 100, 200, 500, 1000, 2000)
 ERT_TARGETS: tuple[float, ...] = tuple(10.0 ** -k for k in range(1, 9))
@@ -296,6 +296,7 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
     """Write ``report.md`` and its PNGs into a sweep's output folder; returns the report's path."""
     out_dir = pathlib.Path(out_dir)
     config = read_saved_config(out_dir)
+    load_references(out_dir)
     all_runs, failed = load_runs(config, out_dir)
     n_ok = sum(mr.n for d in all_runs.values() for mr in d.values())
     n_missing = len(config.problems) * len(config.optimizers) * config.seeds - n_ok - len(failed)

@@ -165,6 +165,7 @@ def execute_run(run: RunSpec, out_dir: str | pathlib.Path) -> dict:
     row = _row(run)
     tb = None
     try:
+        load_references(out_dir)  # solved once by the sweep, not again in every worker
         prob = run.problem.make()
         f_obj = prob.objective(run.problem.objective)
         t0 = time.perf_counter()
@@ -185,6 +186,46 @@ def execute_run(run: RunSpec, out_dir: str | pathlib.Path) -> dict:
         tb = traceback.format_exc()
     atomic_write_text(json_path, json.dumps(_record(run, row, tb), indent=1))
     return row
+
+
+REFERENCES_FILE = "references.json"
+
+
+def load_references(out_dir: str | pathlib.Path) -> None:
+    """Make the sweep's shared reference optima (``references.json``) known to this process, if there are any."""
+    path = pathlib.Path(out_dir) / REFERENCES_FILE
+    if path.is_file():
+        from qcar_gym.problem import import_references
+
+        import_references(json.loads(path.read_text()))
+
+
+def share_references(runs: list[RunSpec], out_dir: pathlib.Path, progress: bool = True) -> None:
+    """Solve the reference optima the runs need once, here, and save them to ``references.json`` for the
+    workers and the report (off the paper scenario the reference solver takes seconds to minutes per
+    objective; the paper preset's are in the package cache). A problem that cannot even be built is left to
+    its runs, which record the error."""
+    from qcar_gym.metrics import MIXED_TERMS
+    from qcar_gym.problem import _load_cache, export_references
+
+    load_references(out_dir)
+    path = out_dir / REFERENCES_FILE
+    data = json.loads(path.read_text()) if path.is_file() else {}
+    for spec in {run.problem.name: run.problem for run in runs}.values():
+        try:
+            prob = spec.make()
+        except Exception:  # noqa: BLE001 - recorded by each of its runs
+            continue
+        names = {spec.objective, *MIXED_TERMS}  # the ideal point too: the report's Table 1 shows J_mixed
+        if prob.fingerprint() in _load_cache():
+            continue
+        if progress and not names <= set(data.get(prob.fingerprint(), {})):
+            print(f"qcar bench: solving the reference optima of problem {spec.name!r} once (not in the package "
+                  "cache; seconds to minutes)", file=sys.stderr)
+        for fp, entry in export_references(prob, sorted(names)).items():
+            data.setdefault(fp, {}).update(entry)
+    if data:
+        atomic_write_text(path, json.dumps(data, indent=1))
 
 
 def is_finished(run: RunSpec, out_dir: str | pathlib.Path) -> bool:
@@ -370,6 +411,7 @@ def run_sweep(config: ExperimentConfig, *, jobs: int = 1, scheduler: str | None 
     _save_metadata(config, out_dir, config_text)
     runs = plan_runs(config)
     pending = [r for r in runs if not is_finished(r, out_dir)]
+    share_references(pending, out_dir, progress=progress)
     n_failed_now = 0
     with tqdm(total=len(runs), initial=len(runs) - len(pending), desc="qcar bench", unit="run",
               disable=not progress, dynamic_ncols=True) as bar:
@@ -388,6 +430,7 @@ def run_sweep(config: ExperimentConfig, *, jobs: int = 1, scheduler: str | None 
 
 __all__ = [
     "MAX_EXIT_STATUS",
+    "REFERENCES_FILE",
     "SUMMARY_COLUMNS",
     "RunSpec",
     "SweepResult",
@@ -396,6 +439,7 @@ __all__ = [
     "environment",
     "execute_run",
     "is_finished",
+    "load_references",
     "plan_runs",
     "read_result",
     "read_summary",
@@ -403,5 +447,6 @@ __all__ = [
     "run_paths",
     "run_seed",
     "run_sweep",
+    "share_references",
     "write_summary",
 ]

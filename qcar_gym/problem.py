@@ -127,13 +127,18 @@ class Problem:
     def reference(self, name: str = "mixed") -> ReferenceResult:
         """Global minimum of one objective over the box by the deterministic reference solver.
 
-        Taken from the package cache for the paper preset and step road; computed (and memoised) otherwise.
+        Taken from the package cache for the paper preset and step road, else from the references this process
+        holds (solved before, or loaded with :func:`import_references`); otherwise solved now and kept.
         """
         key = objective_key(name)
-        cached = _load_cache().get(self.fingerprint(), {}).get(key)
+        fp = self.fingerprint()
+        cached = _load_cache().get(fp, {}).get(key)
         if cached is not None:
-            return ReferenceResult(x=np.array(cached["x"]), fun=float(cached["fun"]), nfev=int(cached["nfev"]))
-        return _solve_reference(self.params, self.road, key)
+            return _result_from_json(cached)
+        known = _SOLVED.setdefault(fp, {})
+        if key not in known:
+            known[key] = self.solve_reference(key)
+        return known[key]
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """Run the reference solver now, ignoring any cache (for checks and cache regeneration)."""
@@ -158,9 +163,31 @@ class Problem:
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-@functools.lru_cache(maxsize=64)
-def _solve_reference(params: Params, road: Road, key: str) -> ReferenceResult:
-    return Problem(params, road).solve_reference(key)
+# Reference optima solved (or imported) in this process, by problem fingerprint and objective.
+_SOLVED: dict[str, dict[str, ReferenceResult]] = {}
+
+
+def _result_from_json(entry: dict) -> ReferenceResult:
+    return ReferenceResult(x=np.array(entry["x"]), fun=float(entry["fun"]), nfev=int(entry["nfev"]))
+
+
+def export_references(prob: Problem, names=OBJECTIVES) -> dict:
+    """``{fingerprint: {objective: {"x", "fun", "nfev"}}}`` of a problem's reference optima (solving any missing),
+    JSON-serialisable, for another process to :func:`import_references` instead of solving them again."""
+    entry = {}
+    for name in names:
+        res = prob.reference(name)
+        entry[objective_key(name)] = {"x": res.x.tolist(), "fun": res.fun, "nfev": res.nfev}
+    return {prob.fingerprint(): entry}
+
+
+def import_references(data: dict) -> None:
+    """Make reference optima exported by :func:`export_references` known to this process (by fingerprint, so
+    an entry only ever serves the problem it was solved for)."""
+    for fp, entries in data.items():
+        known = _SOLVED.setdefault(fp, {})
+        for key, entry in entries.items():
+            known.setdefault(objective_key(key), _result_from_json(entry))
 
 
 @functools.lru_cache(maxsize=1)
@@ -217,4 +244,5 @@ def make_problem(preset: str = "paper", *, road: "str | Road" = "step", road_kwa
     return Problem(params, make_road(road, **(road_kwargs or {})))
 
 
-__all__ = ["OBJECTIVES", "Problem", "make_problem", "objective_key", "write_reference_cache", "METRICS"]
+__all__ = ["METRICS", "OBJECTIVES", "Problem", "export_references", "import_references", "make_problem",
+           "objective_key", "write_reference_cache"]

@@ -335,3 +335,42 @@ def test_a_dead_worker_fails_only_its_own_run(tmp_path, monkeypatch):
     assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
     assert "BrokenProcessPool" in failed[0]["error"]
     assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 8
+
+
+OVERRIDDEN = """
+[experiment]
+budget = 30
+seeds = 1
+master_seed = 5
+out = "{out}"
+
+[[problems]]
+objective = "SD"
+[problems.overrides]
+m = 80.0
+
+[[optimizers]]
+name = "random"
+"""
+
+
+def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, monkeypatch):
+    import qcar_gym
+    import qcar_gym.problem as problem_module
+
+    out = tmp_path / "out"
+    config = cfg.load_config(_write(tmp_path, OVERRIDDEN, out))[0]
+    runner.run_sweep(config, progress=False)
+    saved = json.loads((out / runner.REFERENCES_FILE).read_text())
+    prob = qcar_gym.make_problem("paper", m=80.0)
+    assert saved[prob.fingerprint()]["SD"]["fun"] == pytest.approx(prob.solve_reference("SD").fun, rel=1e-12)
+    # A fresh process (a worker) knows nothing and must not solve again: it reads references.json.
+    monkeypatch.setattr(problem_module, "_SOLVED", {})
+
+    def no_solving(self, name, **kwargs):
+        raise AssertionError(f"reference of {name!r} solved again")
+
+    monkeypatch.setattr(problem_module.Problem, "solve_reference", no_solving)
+    row = runner.execute_run(runner.plan_runs(config)[0], out)
+    assert row["error"] is None and row["f_ref"] == saved[prob.fingerprint()]["SD"]["fun"]
+    report.write_report(out)
