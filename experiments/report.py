@@ -321,6 +321,10 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
             lines += ["No finished runs.", ""]
             continue
         figs = _plot_problem(p, runs, config.budget, out_dir)
+        n_failed = sum(1 for r in failed if r["problem"] == p.name)
+        if n_failed:
+            lines += [f"**{n_failed} failed run(s) of this problem are not in the statistics below** (each method's "
+                      "`runs` column counts its finished runs; see Failed runs).", ""]
         lines += [" ".join(f"![{f}]({f})" for f in figs), "",
                   "### Fixed-budget gap: median [Q1, Q3]", "", fixed_budget_table(runs, config.budget), "",
                   "### ERT [evaluations] (successes/runs) to reach gap <= target", "", ert_table(runs), "",

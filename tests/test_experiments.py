@@ -223,7 +223,8 @@ def test_failing_optimiser_is_recorded_not_fatal(tmp_path):
         assert r["error"].startswith("ValueError") and "no_such_option" in r["error"] and r["nfev"] == ""
     rec = json.loads((out / "runs" / "mixed" / "broken" / "seed-000.json").read_text())
     assert "Traceback" in rec["traceback"] and "no_such_option" in rec["traceback"]
-    assert "## Failed runs" in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    assert "## Failed runs" in text and "2 failed run(s) of this problem are not in the statistics" in text
     # failed runs are retried on rerun, finished ones are not
     config = cfg.read_saved_config(out)
     res = runner.run_sweep(config, progress=False)
