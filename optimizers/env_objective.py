@@ -33,7 +33,14 @@ def env_objective(env, *, seed: int = 0, **env_kwargs) -> tuple[Callable[[np.nda
         episode must end after one step (the reward of the action is the design's score).
     seed : int
         Seed of the first ``reset``; later resets continue the env's own random stream, so the objective
-        is a deterministic function of the sequence of calls.
+        is a deterministic function of the sequence of calls. It is the env's seed, not the optimiser's: on an
+        env that draws a random road per episode, pass a different ``seed`` per run to vary the roads.
+
+    Notes
+    -----
+    The env receives actions in its action space's dtype (``float32`` for ``SeatSuspension-v0``), so ``f``
+    evaluates ``X`` rounded to that precision (about 1e-7 relative) while an optimiser's history records the
+    ``float64`` ``X`` it asked for.
     **env_kwargs
         Passed to ``gymnasium.make`` (only with an id).
 
