@@ -256,6 +256,22 @@ def test_dask_local_cluster_matches_in_process(tiny_sweep, tmp_path):
     assert _without_wall(_rows(tmp_path / "dask")) == _without_wall(_rows(out))
 
 
+@pytest.mark.slow
+def test_dask_tcp_cluster_with_threads_and_rl_matches_in_process(tmp_path):
+    """Worker processes on a loopback tcp scheduler, two threads each, RL included: the in-process results."""
+    distributed = pytest.importorskip("distributed")
+    text = TINY.replace('[[optimizers]]\nname = "cmaes"', '[[optimizers]]\nname = "rl"')
+    config = cfg.load_config(_write(tmp_path, text, tmp_path / "local"))[0]
+    runner.run_sweep(config, progress=False)
+    remote = config.replace(out=str(tmp_path / "dask"))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        res = runner.run_sweep(remote, scheduler=cluster.scheduler_address, progress=False)
+    assert (res.n_ran, res.n_failed) == (8, 0)
+    assert _without_wall(_rows(tmp_path / "dask")) == _without_wall(_rows(tmp_path / "local"))
+
+
 # Report statistics ------------------------------------------------------------------------------------------------
 def test_ert_and_first_hits_on_hand_made_traces():
     gaps = np.array([[1.0, 0.5, 0.05, 0.05], [1.0, 1.0, 1.0, 1.0], [0.08, 0.01, 0.01, 0.01]])
