@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Callable
 
 import numpy as np
 
 from .box import as_bounds
+from .checks import is_int
 from .budget import BudgetedObjective, BudgetExhausted, Callback
 from .registry import get_optimizer, make_options
 from .result import OptimizeResult
@@ -46,7 +46,7 @@ def minimize(name: str, f: Callable[[np.ndarray], np.ndarray], bounds, *, budget
     box = as_bounds(bounds)
     if not callable(f):
         raise ValueError(f"f={f!r} is not callable; allowed: a function (n, d) -> (n,)")
-    if not isinstance(budget, numbers.Integral) or isinstance(budget, bool) or budget < 1:
+    if not is_int(budget) or budget < 1:
         raise ValueError(f"budget={budget!r}; allowed: an int >= 1")
     rng = as_generator(seed)
     objective = BudgetedObjective(f, box, int(budget), callback)

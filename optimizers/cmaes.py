@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import numbers
 
 import cma
 import numpy as np
 
 from .base import Optimizer
 from .box import unit_to_box
+from .checks import is_int, is_real
 from .registry import register
 
 _X0_CHOICES = ("random", "center")
@@ -35,11 +35,9 @@ class CMAESOptions:
     x0: str = "random"
 
     def __post_init__(self):
-        if not isinstance(self.sigma0, numbers.Real) or isinstance(self.sigma0, bool) \
-                or not 0.0 < self.sigma0 <= 1.0:
+        if not is_real(self.sigma0) or not 0.0 < self.sigma0 <= 1.0:
             raise ValueError(f"sigma0={self.sigma0!r}; allowed: a float in (0, 1] (fraction of the box)")
-        if self.popsize is not None and (not isinstance(self.popsize, numbers.Integral)
-                                         or isinstance(self.popsize, bool) or self.popsize < 2):
+        if self.popsize is not None and (not is_int(self.popsize) or self.popsize < 2):
             raise ValueError(f"popsize={self.popsize!r}; allowed: None (pycma default) or an int >= 2")
         if self.x0 not in _X0_CHOICES:
             raise ValueError(f"x0={self.x0!r}; allowed: {list(_X0_CHOICES)}")

@@ -10,6 +10,7 @@ from scipy.optimize import differential_evolution
 
 from .base import Optimizer
 from .box import unit_to_box
+from .checks import is_int, is_real
 from .registry import register
 
 _STRATEGIES = ("best1bin", "best1exp", "rand1bin", "rand1exp", "rand2bin", "rand2exp", "randtobest1bin",
@@ -44,16 +45,16 @@ class DEOptions:
     def __post_init__(self):
         if self.strategy not in _STRATEGIES:
             raise ValueError(f"strategy={self.strategy!r}; allowed: {list(_STRATEGIES)}")
-        if not isinstance(self.popsize, numbers.Integral) or isinstance(self.popsize, bool) or self.popsize < 1:
+        if not is_int(self.popsize) or self.popsize < 1:
             raise ValueError(f"popsize={self.popsize!r}; allowed: an int >= 1 (multiplier of d)")
         m = self.mutation
-        ok = (isinstance(m, numbers.Real) and not isinstance(m, bool) and 0.0 <= m <= 2.0) or (
+        ok = (is_real(m) and 0.0 <= m <= 2.0) or (
             isinstance(m, tuple) and len(m) == 2 and all(isinstance(v, numbers.Real) for v in m)
             and 0.0 <= m[0] <= m[1] <= 2.0)
         if not ok:
             raise ValueError(f"mutation={m!r}; allowed: a float in [0, 2] or a tuple (lo, hi), 0 <= lo <= hi <= 2")
         r = self.recombination
-        if not isinstance(r, numbers.Real) or isinstance(r, bool) or not 0.0 <= r <= 1.0:
+        if not is_real(r) or not 0.0 <= r <= 1.0:
             raise ValueError(f"recombination={r!r}; allowed: a float in [0, 1]")
         if self.init not in _INITS:
             raise ValueError(f"init={self.init!r}; allowed: {list(_INITS)}")

@@ -8,6 +8,7 @@ import numbers
 import numpy as np
 
 from .base import Optimizer
+from .checks import is_int, is_real
 from .ga_operators import (
     MAX_BITS,
     bit_flip_mutation,
@@ -25,10 +26,6 @@ GA_PRESETS: dict[str, dict] = {
     "paper": {"population": 30, "bits": 30, "p_crossover": 0.1, "p_mutation": 0.02},
     "goldberg": {"population": 30, "bits": 30, "p_crossover": 0.6, "p_mutation": 0.0333},
 }
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,15 +64,15 @@ class GAOptions:
         for key, value in GA_PRESETS[self.preset].items():
             if getattr(self, key) is None:
                 object.__setattr__(self, key, value)
-        if not _is_int(self.population) or self.population < 2:
+        if not is_int(self.population) or self.population < 2:
             raise ValueError(f"population={self.population!r}; allowed: an int >= 2")
-        if not _is_int(self.bits) or not 1 <= self.bits <= MAX_BITS:
+        if not is_int(self.bits) or not 1 <= self.bits <= MAX_BITS:
             raise ValueError(f"bits={self.bits!r}; allowed: an int in 1 .. {MAX_BITS}")
         for key in ("p_crossover", "p_mutation"):
             v = getattr(self, key)
-            if not isinstance(v, numbers.Real) or isinstance(v, bool) or not 0.0 <= v <= 1.0:
+            if not is_real(v) or not 0.0 <= v <= 1.0:
                 raise ValueError(f"{key}={v!r}; allowed: a probability in [0, 1]")
-        if not _is_int(self.elitism) or not 0 <= self.elitism < self.population:
+        if not is_int(self.elitism) or not 0 <= self.elitism < self.population:
             raise ValueError(f"elitism={self.elitism!r}; allowed: an int in 0 .. population-1 "
                              f"({self.population - 1})")
         if not isinstance(self.fitness_offset, numbers.Real) or not 0.0 <= self.fitness_offset < np.inf \

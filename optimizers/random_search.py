@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import numbers
 
 import numpy as np
 
 from .base import Optimizer
 from .box import unit_to_box
+from .checks import is_int
 from .registry import register
 
 
@@ -25,7 +25,7 @@ class RandomOptions:
     batch: int = 100
 
     def __post_init__(self):
-        if not isinstance(self.batch, numbers.Integral) or isinstance(self.batch, bool) or self.batch < 1:
+        if not is_int(self.batch) or self.batch < 1:
             raise ValueError(f"batch={self.batch!r}; allowed: an int >= 1")
 
 

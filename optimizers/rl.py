@@ -11,14 +11,11 @@ import threading
 import numpy as np
 
 from .base import Optimizer
+from .checks import is_int, is_real
 from .registry import register
 from .seeding import child_seed
 
 _ALGOS = ("ppo", "sac")
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,21 +56,21 @@ class RLOptions:
     def __post_init__(self):
         if self.algo not in _ALGOS:
             raise ValueError(f"algo={self.algo!r}; allowed: {list(_ALGOS)}")
-        if not _is_int(self.n_envs) or self.n_envs < 2:
+        if not is_int(self.n_envs) or self.n_envs < 2:
             raise ValueError(f"n_envs={self.n_envs!r}; allowed: an int >= 2")
-        if self.n_steps is not None and (not _is_int(self.n_steps) or self.n_steps < 1):
+        if self.n_steps is not None and (not is_int(self.n_steps) or self.n_steps < 1):
             raise ValueError(f"n_steps={self.n_steps!r}; allowed: None or an int >= 1")
-        if not _is_int(self.rollouts) or self.rollouts < 1:
+        if not is_int(self.rollouts) or self.rollouts < 1:
             raise ValueError(f"rollouts={self.rollouts!r}; allowed: an int >= 1")
         lr = self.learning_rate
-        if not isinstance(lr, numbers.Real) or isinstance(lr, bool) or not 0.0 < lr < np.inf:
+        if not is_real(lr) or not 0.0 < lr < np.inf:
             raise ValueError(f"learning_rate={lr!r}; allowed: a float > 0")
-        if not isinstance(self.net_arch, tuple) or not all(_is_int(h) and h >= 1 for h in self.net_arch):
+        if not isinstance(self.net_arch, tuple) or not all(is_int(h) and h >= 1 for h in self.net_arch):
             raise ValueError(f"net_arch={self.net_arch!r}; allowed: a tuple of ints >= 1")
         if not isinstance(self.log_std_init, numbers.Real) or not np.isfinite(self.log_std_init):
             raise ValueError(f"log_std_init={self.log_std_init!r}; allowed: a finite float")
         rs = self.reward_scale
-        if rs is not None and (not isinstance(rs, numbers.Real) or isinstance(rs, bool) or not 0.0 < rs < np.inf):
+        if rs is not None and (not is_real(rs) or not 0.0 < rs < np.inf):
             raise ValueError(f"reward_scale={rs!r}; allowed: None or a float > 0")
 
 

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import numbers
 
 import numpy as np
+
+from .checks import is_int
 
 
 def as_generator(seed) -> np.random.Generator:
@@ -15,7 +16,7 @@ def as_generator(seed) -> np.random.Generator:
     """
     if isinstance(seed, np.random.Generator):
         return seed
-    if isinstance(seed, numbers.Integral) and not isinstance(seed, bool):
+    if is_int(seed):
         if int(seed) < 0:
             raise ValueError(f"seed={seed!r} is negative; allowed: an int >= 0 or a numpy.random.Generator")
         return np.random.default_rng(int(seed))
