@@ -37,6 +37,16 @@ class Modes:
     cond: np.ndarray
 
 
+def real_signal_modes(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which modes a real signal ``Re sum_i r_i exp(lam_i t)`` needs: ``order`` (n, m) indexes the modes with
+    ``Im(lam) >= 0`` (first in each row, ``m`` the most any row has) and ``weight`` (n, m) is 2 for a conjugate
+    pair (twice the real part of its upper mode), 1 for a real mode, 0 for padding. Relies on LAPACK returning
+    conjugate pairs with the positive imaginary part first and real eigenvalues with imaginary part exactly 0."""
+    w = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
+    order = np.argsort(-w, axis=1, kind="stable")[:, : int((w > 0).sum(axis=1).max())]
+    return order, np.take_along_axis(w, order, axis=1)
+
+
 def modes(params: Params, X: np.ndarray) -> Modes:
     """Modal decomposition of designs ``X`` ``(n, 4)`` (validated)."""
     Mdiag, K, C = mass_stiffness_damping(params, X)

@@ -16,7 +16,7 @@ import numpy as np
 from .metrics import output_metrics, response_metrics
 from .model import IS, IT, IU
 from . import modes as _modes_module
-from .modes import modes
+from .modes import modes, real_signal_modes
 from .params import Params
 from .simulate import simulate
 
@@ -72,15 +72,13 @@ def _recursion(mu: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 def _chunk_outputs(params: Params, X: np.ndarray, z_r: np.ndarray):
     md = modes(params, X)
-    # The response is real: a conjugate pair is twice the real part of its upper mode, so only the modes
-    # with Im(lam) >= 0 are run (weight 2 for a pair, 1 for a real mode; LAPACK orders pairs +Im first).
-    weight = np.where(md.lam.imag > 0, 2.0, np.where(md.lam.imag == 0, 1.0, 0.0))
-    order = np.argsort(-weight, axis=1, kind="stable")[:, : int((weight > 0).sum(axis=1).max())]
+    # The response is real: only the modes with Im(lam) >= 0 are run, a conjugate pair weighted 2.
+    order, weight = real_signal_modes(md.lam)
     lam = np.take_along_axis(md.lam, order, axis=1)
     v = np.take_along_axis(md.v, order[..., None], axis=1)
     dt = params.dt
     b = params.k_y * v[..., IU] / np.take_along_axis(md.den, order, axis=1)
-    b = b * np.take_along_axis(weight, order, axis=1)  # modal input gain (n, modes), pair weight folded in
+    b = b * weight  # modal input gain (n, modes), pair weight folded in
     z = lam * dt
     phi1, phi2 = _phi12(z)
     beta0 = b * dt * (phi1 - phi2)

@@ -25,7 +25,7 @@ import numpy as np
 from .metrics import METRICS, response_metrics
 from .model import IS, IT, IU
 from . import modes as _modes_module
-from .modes import modes
+from .modes import modes, real_signal_modes
 from .params import Params
 from .roads import StepRoad
 from .simulate import simulate
@@ -88,16 +88,12 @@ def _quad(r: np.ndarray, kernel: np.ndarray) -> np.ndarray:
 def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarray:
     """``max_k |Re sum_i r_i exp(lam_i k dt)|`` over ``k < n_samples``, stopping on the envelope bound.
 
-    The signal is real, so each conjugate pair counts once with weight 2 (LAPACK returns pairs with the
-    positive imaginary part first, real eigenvalues with imaginary part exactly 0).
+    The signal is real, so each conjugate pair counts once with weight 2 (:func:`~qcar_gym.modes.real_signal_modes`).
     """
     n = r.shape[0]
     block = int(np.clip(2 ** int(np.log2(max(_BLOCK_SAMPLES // n, 1))), _BLOCK, 512))
-    weight = np.where(lam.imag > 0, 2.0, np.where(lam.imag == 0, 1.0, 0.0))
-    order = np.argsort(-weight, axis=1, kind="stable")
-    keep = int((weight > 0).sum(axis=1).max())
-    order = order[:, :keep]
-    r = np.take_along_axis(r * weight, order, axis=1)
+    order, weight = real_signal_modes(lam)
+    r = np.take_along_axis(r, order, axis=1) * weight
     lam = np.take_along_axis(lam, order, axis=1)
     # mu^j, j < BLOCK, by doubling: P[j + m] = P[j] mu^m (products, no per-sample exp)
     P = np.empty(lam.shape + (block,), dtype=complex)
