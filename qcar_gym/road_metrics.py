@@ -6,17 +6,21 @@ linear between samples (first-order hold) the exact recursion is
 ``beta0 = b dt (phi1 - phi2)``, ``beta1 = b dt phi2``, ``phi1(z) = (e^z - 1) / z``,
 ``phi2(z) = (e^z - 1 - z) / z^2``, ``z = lam dt``: the same samples as :func:`qcar_gym.simulate.simulate`.
 
-It is evaluated in blocks of ``B`` samples as matrix products, so that nearly all the work is BLAS:
+It is evaluated in blocks of ``B`` samples, so that nearly all the work is a few matrix products:
 
 * inside block ``b`` (samples ``k = bB + i``, ``0 <= i < B``) ``xi_k = mu^i p_b + sum_{j<=i} a_j u_{k-j}``
   with the modal Markov parameters ``a_0 = beta1``, ``a_j = beta1 mu^j + beta0 mu^(j-1)`` and the block's
   pre-state ``p_b = mu xi_{bB-1} + beta0 u_{bB-1}`` (``p_0 = -beta1 u_0``: the system starts at rest);
-* every output ``y = Re sum_m c_m xi_m + D u`` is then ``y_{bB+i} = sum_{j<=i} g_j u_{bB+i-j} +
-  Re sum_m c_m mu_m^i p_{m,b}``: one matrix product of all designs' real Markov parameters ``g`` with a
-  lower-triangular block-Toeplitz lift of the road (shared by every design), plus a batched
-  ``(blocks x 8) @ (8 x B)`` product for the carried state;
-* the pre-states follow ``p_{b+1} = mu^B p_b + sum_i a_{B-i} u_{bB+i}`` (a product with the road's blocks,
-  then one short scalar recursion over blocks with ``|mu^B| <= 1``).
+* the pre-states follow ``p_{b+1} = mu^B p_b + sum_i a_{B-i} u_{bB+i}`` (one product with the road's blocks,
+  then a short scalar recursion over blocks with ``|mu^B| <= 1``);
+* every output ``y = Re sum_m c_m xi_m + D u`` is then, block by block, ``y_b = Wu u_b + Wp P_b`` with ``Wu``
+  the lower-triangular Toeplitz matrix of the output's real Markov parameters and ``Wp`` the real form of
+  ``c_m mu_m^i`` acting on ``P_b = (Re p_b, Im p_b)``;
+* the head acceleration is formed sample by sample (its peak and fourth power need the samples); the other
+  three outputs enter the metrics only through ``sum_k y_k^2``, which is summed over blocks without forming
+  them: ``sum_b |Wu u_b + Wp P_b|^2 = tr(Wu Cuu Wu^T) + 2 tr(Wu Cup Wp^T) + tr(Wp Cpp Wp^T)`` with the road's
+  own ``Cuu = sum_b u_b u_b^T`` and two small per-design sums ``Cup``, ``Cpp``; the padding past the road's
+  end is taken off exactly.
 
 Outputs: head and sprung accelerations ``a_t, a_s`` (no feed-through), suspension and tyre deflections;
 the metrics are the trapezoid formulas of :mod:`qcar_gym.metrics` on those samples. Every design is computed
@@ -30,7 +34,7 @@ import functools
 
 import numpy as np
 
-from .metrics import output_metrics, response_metrics
+from .metrics import response_metrics
 from .model import IS, IT, IU
 from . import modes as _modes_module
 from .modes import modes, real_signal_modes
@@ -38,8 +42,8 @@ from .params import Params
 from .simulate import simulate
 
 _BLOCK = 16  # samples per block: the Toeplitz product costs ~B flops a sample, the block recursion ~1/B
-_CHUNK = 512  # designs per modal decomposition and block recursion
-_OUT_CHUNK = 32  # designs whose output series are formed at once (~5 MB: stays in cache)
+_CHUNK = 128  # designs per modal decomposition and block recursion (~2.5 MB of block states: stays in cache)
+_OUT_CHUNK = 16  # designs whose head acceleration series is formed at once (~0.6 MB: stays in cache)
 
 
 def _phi12(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -62,6 +66,22 @@ def _phi12(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(small, t1, phi1), np.where(small, t2, phi2)
 
 
+@functools.lru_cache(maxsize=4)
+def _toeplitz_index(B: int) -> np.ndarray:
+    """``idx[i, l] = max(i - l, 0)``: gathers a lower-triangular Toeplitz matrix from its first column."""
+    i = np.arange(B)
+    return np.maximum(i[:, None] - i[None, :], 0)
+
+
+class _Lower(dict):
+    def __missing__(self, B: int) -> np.ndarray:
+        self[B] = np.tril(np.ones((B, B)))
+        return self[B]
+
+
+_LOWER = _Lower()  # B -> the (B, B) lower-triangular mask of ones
+
+
 class _RoadLift:
     """The road's samples arranged for the block products (shared by every design of a call)."""
 
@@ -73,12 +93,7 @@ class _RoadLift:
         self.K, self.nb, self.B = K, nb, block
         self.u = u
         self.blocks = u.reshape(nb, block).T.copy()  # (B, nb): column b is block b
-        # T[j, bB + i] = u[bB + i - j] for j <= i, else 0: the within-block convolution as one product
-        T = np.zeros((block, nb, block))
-        ub = u.reshape(nb, block)
-        for j in range(block):
-            T[j, :, j:] = ub[:, : block - j]
-        self.toeplitz = T.reshape(block, nb * block)
+        self.gram = self.blocks @ self.blocks.T  # sum_b u_b u_b^T (B, B)
 
 
 def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray | None = None
@@ -106,8 +121,12 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     a = np.empty((n, M, B + 1), dtype=complex)  # modal Markov parameters a_0..a_B
     a[..., 0] = beta1
     a[..., 1:] = beta1[..., None] * powers[..., 1:] + beta0[..., None] * powers[..., :-1]
-    # block input sums E_b = sum_i a_{B-i} u_{bB+i}, as one product laid out (blocks, designs x modes)
-    Et = (lift.blocks.T @ a[..., B:0:-1].reshape(n * M, B).T).reshape(nb, n, M)
+    # block input sums E_b = sum_i a_{B-i} u_{bB+i}: one real product (blocks x B) @ (B x designs.modes.re/im)
+    a_rev = a[..., B:0:-1]
+    A_ri = np.empty((B, n, M, 2))
+    A_ri[..., 0] = a_rev.real.transpose(2, 0, 1)
+    A_ri[..., 1] = a_rev.imag.transpose(2, 0, 1)
+    Et = (lift.blocks.T @ A_ri.reshape(B, -1)).reshape(nb, n, M, 2).view(complex)[..., 0]
     # pre-states p_b, b = 0..nb-1 (sequential over blocks only)
     p = np.empty((nb, n, M), dtype=complex)
     p[0] = -beta1 * lift.u[0]
@@ -120,29 +139,51 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     coef = np.stack([lam2 * v[..., IT], lam2 * v[..., IS], v[..., IS] - v[..., IU], v[..., IU]], axis=1)
     g = np.einsum("nom,nmj->noj", coef, a[..., :B]).real  # real Markov parameters (n, 4, B)
     g[:, 3, 0] -= 1.0  # tyre deflection z_u - z_r: feed-through -u_k
-    # carried state: Re(c mu^i p) = Re(c mu^i) Re(p) - Im(c mu^i) Im(p); p viewed as interleaved (re, im)
-    cp = coef[..., None] * powers[:, None, :, :B]  # coef_om mu_m^i, (n, 4, M, B)
-    Q = np.empty((n, 4, M, 2, B))
-    Q[..., 0, :] = cp.real
-    Q[..., 1, :] = -cp.imag
-    Q = Q.reshape(n, 4, 2 * M, B)
-    P = p.view(float).reshape(nb, n, 2 * M).transpose(1, 0, 2)  # (n, nb, 2M), a view
-
-    out = {}
-    parts = []
-    Y = np.empty((min(_OUT_CHUNK, n), 4, nb, B))
-    Yc = np.empty_like(Y)
+    # Block b of output o: y[o, i] = sum_{l<=i} g[o, i-l] u[bB+l] + Re sum_m coef_om mu_m^i p_{m,b}, i.e.
+    # Wu (B x B) @ u_b + Wp (B x 2M) @ [Re p_b, Im p_b]: Wu the lower-triangular Toeplitz matrix of g,
+    # Wp[i] = (Re, -Im)(coef_om mu_m^i), interleaved like p viewed as real numbers.
+    Wu = g[..., _toeplitz_index(B)] * _LOWER[B]  # (n, 4, B, B): Wu[i, l] = g[i - l], l <= i
+    Wp = np.empty((n, 4, B, M), dtype=complex)
+    np.multiply(coef[:, :, None, :], powers.transpose(0, 2, 1)[:, None, :B, :], out=Wp)
+    Wp = np.conj(Wp, out=Wp).view(float)  # (n, 4, B, 2M)
+    P = p.view(float).reshape(nb, n, 2 * M)  # (nb, n, 2M), a view
+    U = lift.blocks  # (B, nb)
+    # Sums of squares of a_s, z_s - z_u, z_u - z_r need no samples: over all blocks, sum_b |Wu u_b + Wp P_b|^2
+    # = tr(Wu Cuu Wu^T) + 2 tr(Wu Cup Wp^T) + tr(Wp Cpp Wp^T) with Cuu = sum_b u_b u_b^T (the road's own,
+    # shared), Cup = sum_b u_b P_b^T and Cpp = sum_b P_b P_b^T (two small products per design). Samples past
+    # the road's end, in the last block, are taken off below.
+    Cpu = (P.reshape(nb, n * 2 * M).T @ U.T).reshape(n, 1, 2 * M, B)
+    Cpp = (P.transpose(1, 2, 0) @ P.transpose(1, 0, 2))[:, None]
+    Wu3, Wp3 = Wu[:, 1:], Wp[:, 1:]
+    ss = np.empty((n, 4))  # sums of y^2 over the road's samples; the head acceleration's from its samples below
+    ss[:, 1:] = (np.einsum("nobl,nobl->no", Wu3 @ lift.gram, Wu3) + 2.0 * np.einsum("nobl,nobl->no", Wp3 @ Cpu, Wu3)
+                 + np.einsum("nobr,nobr->no", Wp3 @ Cpp, Wp3))  # all blocks, padding included
+    r = K - (nb - 1) * B  # samples of the road in the last block
+    y_first = Wu[:, :, 0, 0] * U[0, 0] + np.einsum("nor,nr->no", Wp[:, :, 0, :], P[0])  # (n, 4): sample k = 0
+    y_last = Wu @ U[:, -1] + np.einsum("nobr,nr->nob", Wp, P[-1])  # (n, 4, B): the last block
+    ss[:, 1:] -= np.sum(y_last[:, 1:, r:] ** 2, axis=-1)
+    # the head acceleration itself, for its peak and fourth power: u_b^T Wu^T + P_b^T Wp^T for all blocks
+    peak, a4 = np.empty(n), np.empty(n)
     for i in range(0, n, _OUT_CHUNK):
         s = slice(i, min(i + _OUT_CHUNK, n))
-        c = s.stop - s.start
-        y, yc = Y[:c], Yc[:c]
-        np.matmul(g[s].reshape(4 * c, B), lift.toeplitz, out=y.reshape(4 * c, nb * B))
-        np.matmul(P[s, None], Q[s], out=yc)
-        y += yc
-        y2 = y.reshape(c, 4, nb * B)[..., :K]
-        parts.append(output_metrics(y2[:, 0], y2[:, 1], y2[:, 2], y2[:, 3], dt))
-    for key in parts[0]:
-        out[key] = np.concatenate([q[key] for q in parts])
+        y = U.T @ Wu[s, 0].transpose(0, 2, 1)  # (c, nb, B): sample k = bB + i at [b, i]
+        y += P[:, s].transpose(1, 0, 2) @ Wp[s, 0].transpose(0, 2, 1)
+        flat = y.reshape(y.shape[0], nb * B)[:, :K]
+        peak[s] = np.maximum(flat.max(axis=-1), -flat.min(axis=-1))
+        a2 = flat * flat
+        ss[s, 0] = a2.sum(axis=-1)
+        a4[s] = np.einsum("ck,ck->c", a2, a2)
+    ends = 0.5 * (y_first ** 2 + y_last[:, :, r - 1] ** 2)
+    half_trap = 0.5 * dt * (ss - ends)  # 1/2 int y^2 dt by the trapezoid rule, (n, 4)
+    a_first, a_last = y_first[:, 0], y_last[:, 0, r - 1]
+    out = {
+        "HA": half_trap[:, 0],
+        "CF": peak / np.sqrt(ss[:, 0] / K),
+        "SD": half_trap[:, 2],
+        "TD": half_trap[:, 3],
+        "SMA": half_trap[:, 1],
+        "VDV": (dt * (a4 - 0.5 * (a_first ** 4 + a_last ** 4))) ** 0.25,
+    }
     return out, md.cond.max(axis=1)
 
 
