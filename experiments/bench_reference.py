@@ -1,12 +1,13 @@
-"""Time of the reference solver (version 2) against version 1 (``method="legacy"``) in the same run, one core.
+"""Time of the reference solver (version 3) against version 1 (``method="legacy"``) in the same run, one core.
 
-    python experiments/bench_reference.py [--quick] [--skip-legacy-roads]
+    python experiments/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy]
 
 For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, with
 both solvers, and prints CPU seconds (``time.process_time``, one thread), the optimum values and their relative
-differences. Conditions: the step road at m = 50, 65, 80, 110 kg, the bump, and the ISO 8608 C road at 20 m/s
-(seed 1), where version 1 misses the CF basin. Version 1 on the roads takes minutes; ``--skip-legacy-roads``
-leaves it out there.
+differences, then the median time of version 3 over the step conditions. Conditions: the step road at nine
+driver masses from 50 to 110 kg, the bump, and the ISO 8608 C road at 20 m/s (seed 1), where version 1 misses
+the CF basin. Version 1 on the roads takes minutes; ``--skip-legacy-roads`` leaves it out there,
+``--skip-legacy`` everywhere.
 """
 
 from __future__ import annotations
@@ -19,19 +20,17 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # one
 import argparse  # noqa: E402
 import time  # noqa: E402
 
+import numpy as np  # noqa: E402
+
 import qcar_gym  # noqa: E402
 from qcar_gym.metrics import MIXED_TERMS, mixed_objective  # noqa: E402
 from qcar_gym.reference import reference_minimum  # noqa: E402
 
 
 def solve_new(prob, mixed: bool):
-    """Version 2 through the problem: one grid, batched polishing of the four terms, then J_mixed."""
+    """Version 3 through the problem: one grid, the four terms polished together, then J_mixed (same call)."""
     fresh = qcar_gym.Problem(prob.params, prob.road)  # no grid or optimum held from an earlier call
-    res = fresh.solve_references(list(MIXED_TERMS))
-    if mixed:
-        ideal = {k: res[k].fun for k in MIXED_TERMS}
-        res.update(fresh.solve_references(["mixed"], ideal=ideal))
-    return res
+    return fresh.solve_references(list(MIXED_TERMS) + (["mixed"] if mixed else []))
 
 
 def solve_legacy(prob, mixed: bool):
@@ -54,14 +53,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="step at m = 80 only")
     ap.add_argument("--skip-legacy-roads", action="store_true", help="no version 1 on the bump and ISO road")
+    ap.add_argument("--skip-legacy", action="store_true", help="no version 1 at all")
     args = ap.parse_args()
-    conditions = [(f"step m={m:g}", dict(m=float(m)), True, True) for m in ((80,) if args.quick else (50, 65, 80, 110))]
+    masses = (80,) if args.quick else (50, 57.5, 65, 72.5, 80, 87.5, 95, 102.5, 110)
+    conditions = [(f"step m={m:g}", dict(m=float(m)), True, not args.skip_legacy) for m in masses]
     if not args.quick:
-        conditions += [("bump", dict(road="bump"), False, not args.skip_legacy_roads),
+        legacy_roads = not (args.skip_legacy_roads or args.skip_legacy)
+        conditions += [("bump", dict(road="bump"), False, legacy_roads),
                        ("ISO C 20 m/s seed 1", dict(road="iso8608", road_kwargs={"road_class": "C", "speed": 20,
                                                                                   "seed": 1}), False,
-                        not args.skip_legacy_roads)]
-    print(f"{'condition':22} {'v2 CPU s':>9} {'v1 CPU s':>9} {'speed-up':>8}  objective: v2 value (v2/v1 - 1)")
+                        legacy_roads)]
+    print(f"{'condition':22} {'v3 CPU s':>9} {'v1 CPU s':>9} {'speed-up':>8}  objective: v3 value (v3/v1 - 1)")
+    step_times = []
     for label, kw, mixed, legacy in conditions:
         prob = qcar_gym.make_problem("paper", **kw)
         new, t_new = timed(solve_new, prob, mixed)
@@ -71,6 +74,10 @@ def main() -> None:
             rel = "" if old is None else f" ({r.fun / old[k].fun - 1:+.1e})"
             cells.append(f"{k}: {r.fun:.10g}{rel}")
         print(f"{label:22} {t_new:9.2f} {t_old:9.2f} {t_old / t_new:8.1f}  " + "; ".join(cells), flush=True)
+        if mixed:
+            step_times.append(t_new)
+    print(f"median over the {len(step_times)} step conditions (ideal point + J_mixed): "
+          f"{float(np.median(step_times)):.2f} CPU s")
 
 
 if __name__ == "__main__":

@@ -262,25 +262,59 @@ class Problem(ParamsDesignBox):
     def solve_references(self, names, *, ideal: dict | None = None, **kwargs) -> dict[str, ReferenceResult]:
         """Solve several objectives at once from one shared grid of all metrics and one batched polishing.
 
-        ``"mixed"`` is solved after the others, with ``ideal`` (default: :attr:`ideal`), from the same grid.
+        ``"mixed"`` is solved after the others, with ``ideal`` (default: the ideal point solved in this call when
+        all four terms are among ``names``, else :attr:`ideal`), from the same grid, with the four ideal designs as
+        extra starts (when they are known: solved in this call or by the default ideal point).
         """
         keys = [objective_key(n) for n in names]
-        grid = kwargs.get("grid", 11)
-        gv = self._reference_grid(grid)
+        grid = kwargs.setdefault("grid", self.reference_grid)
+        # VDV is a quarter of a step evaluation: leave it out unless an objective is VDV
+        vdv = "VDV" in keys
+        metrics_fn = self.metrics if vdv else self._metrics_without_vdv
+        gv = self._reference_grid(grid, vdv)
         singles = {k: (lambda m, metric=_metric_of(k): m[metric]) for k in keys if k != "mixed"}
-        out = reference_minima(self.metrics, singles, self.bounds, grid_vals=gv, **kwargs) if singles else {}
+        out = reference_minima(metrics_fn, singles, self.bounds, grid_vals=gv, **kwargs) if singles else {}
         if "mixed" in keys:
+            # the ideal point: given, or just solved in this call, or the problem's own
+            if ideal is None and all(k in out for k in MIXED_TERMS):
+                ideal = {k: out[k].fun for k in MIXED_TERMS}
             point = dict(self.ideal if ideal is None else ideal)
-            out.update(reference_minima(self.metrics, {"mixed": lambda m: mixed_objective(m, point)}, self.bounds,
-                                        grid_vals=gv, **kwargs))
+            # the four ideal designs are warm starts: J_mixed's minimum is a compromise between them
+            terms_x = [out[k].x for k in MIXED_TERMS if k in out]
+            if ideal is None or len(terms_x) == len(MIXED_TERMS):
+                terms_x = terms_x or [self.reference(k).x for k in MIXED_TERMS]
+            kw = dict(kwargs)
+            x0 = kw.pop("x0", None)
+            warm = [] if x0 is None else [np.atleast_2d(np.asarray(x0, dtype=float))]
+            if terms_x:
+                warm.append(np.vstack(terms_x))
+            out.update(reference_minima(metrics_fn, {"mixed": lambda m: mixed_objective(m, point)}, self.bounds,
+                                        grid_vals=gv, x0=np.vstack(warm) if warm else None, **kw))
         return {k: out[k] for k in keys}
 
-    def _reference_grid(self, grid: int) -> GridValues:
-        # every metric on the solver's grid, evaluated once per problem and grid size
+    @property
+    def reference_grid(self) -> int:
+        """Grid points per axis of the reference solver's first phase: 9 on the step (its metrics vary smoothly
+        with the design), 11 on sampled roads, whose crest factor has basins narrower than a 9-point cell
+        (measured: the ISO C road at 20 m/s, seed 1)."""
+        return 9 if self._z_r is None else 11
+
+    def _metrics_without_vdv(self, X) -> dict[str, np.ndarray]:
+        # the reference solver's evaluator when no objective needs VDV (the step's VDV is its costliest part)
+        if self._z_r is not None:
+            return self.metrics(X)
+        X = as_designs(X, self.params)
+        return _check_finite(step_metrics(self.params, X, self.road.h, vdv=False), X)
+
+    def _reference_grid(self, grid: int, vdv: bool = True) -> GridValues:
+        # every metric on the solver's grid, evaluated once per problem and grid size (a grid with VDV serves
+        # both kinds of call)
         cache = self.__dict__.setdefault("_reference_grids", {})
-        if grid not in cache:
-            cache[grid] = grid_values(self.metrics, self.bounds, grid)
-        return cache[grid]
+        if (grid, True) in cache:
+            return cache[(grid, True)]
+        if (grid, vdv) not in cache:
+            cache[(grid, vdv)] = grid_values(self.metrics if vdv else self._metrics_without_vdv, self.bounds, grid)
+        return cache[(grid, vdv)]
 
     def fingerprint(self) -> str:
         """Hash of parameters, road and solver version: the cache key."""

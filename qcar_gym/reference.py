@@ -1,27 +1,35 @@
 """The project's deterministic reference solver: global minimum of objectives over the design box.
 
-Method (no randomness), solver version 2:
+Method (no randomness), solver version 3:
 
 1. **One grid for every objective.** A full-factorial grid of ``grid**d`` designs (normalised coordinates) is
-   evaluated once, as one batch of *all metrics*; every objective of a problem (the four ideal-point terms,
-   SMA, and later ``J_mixed`` from the same metrics once the ideal point is known) reads its values from it.
-2. **Starts.** For each objective: the ``starts`` best grid local minima (points no worse than any of their
-   ``3**d - 1`` neighbours), *and* the ``best`` lowest grid points whatever their neighbours (a basin narrower
-   than a grid cell shows up as a low point next to a local minimum, not as one), *and* any warm starts
-   ``x0`` given by the caller (e.g. the optimum of a neighbouring condition); duplicates removed.
-3. **Batched polishing.** Every start of every objective runs bounded Nelder-Mead *in lock step*: each
-   iteration evaluates the reflections of all simplices as one batch, then all expansions/contractions as
-   one batch, then any shrinks; so the evaluator sees a few large batches instead of thousands of single
-   designs. Each start restarts from its own result with a simplex ten times smaller until a restart no
-   longer improves by more than ``1e-13`` relative. Every start is refined to the end: stopping starts that
-   looked worse after a run lost the narrow CF basin of the ISO case below (measured). Each run stops at
-   a simplex spread of ``XATOL`` in ``x`` or ``FRTOL`` (relative) in ``f``. Nelder-Mead, not a gradient
-   method, because CF is a maximum over samples and so only piecewise smooth.
+   evaluated once, as one batch of *all metrics*; every objective of a problem (the ideal-point terms, SMA, and
+   ``J_mixed`` from the same metrics once the ideal point is known) reads its values from it.
+2. **Starts.** For each objective: the ``starts`` best grid local minima (no worse than any of their ``3**d - 1``
+   neighbours), the ``best`` lowest grid points whatever their neighbours, and the ``refine`` lowest points of a
+   half-cell stencil (``3**d - 1`` points) around its ``refine`` lowest grid points, evaluated for all objectives
+   in one batch: a basin narrower than a grid cell shows up next to a low grid point, not as one (measured: the
+   crest factor on an ISO 8608 road, below). Warm starts ``x0`` (e.g. the ideal designs for ``J_mixed``, or a
+   neighbouring condition's optimum) are added; duplicates removed.
+3. **Active-set Nelder-Mead, batched.** Every start of every objective runs bounded Nelder-Mead *in lock step*
+   (each iteration evaluates the reflections of all simplices as one batch, then all expansions/contractions,
+   then any shrinks). The first run, in the whole box, goes to a loose tolerance: it finds each start's basin
+   and the face of the box it lies on (most optima here have two or three coordinates on a bound). Later runs
+   go on *in that face*, with a simplex of ``k + 1`` vertices over the ``k`` free coordinates, to the tight
+   tolerance (``XATOL`` in ``x`` or ``FRTOL`` relative in ``f``), each restart with a simplex ten times smaller.
+   A run whose best point reaches a new face stops there (a simplex squashed against a face crawls: that was
+   most of version 2's time); a coordinate that ends within ``SNAP`` of a face is tried on it; a coordinate on
+   a face is sent back inside (once) when a step of ``1e-6`` or ``1e-4`` inwards lowers ``f`` (a KKT test).
+   A start stops when a run no longer improves it by more than ``RESTART_RTOL`` and its face is unchanged, or
+   when its run converged at a value well above its objective's best (5 % after the loose run, 1 % after a tight
+   one: restarts with smaller simplices cannot take a settled local minimum below the best).
 4. The best polished point of each objective is its answer.
 
-What makes it global is the grid plus the many starts; a basin narrower than a grid cell and away from every
-low grid point could in principle still be missed, so the tests check answers against dense seeded random
-samples and CMA-ES at off-preset conditions (and the measured failure of version 1 on a sampled ISO road).
+What makes it global is the grid, the refined stencil and the many starts; a basin narrower than half a cell
+and away from every low grid point could in principle still be missed, so the tests check answers against dense
+seeded random samples and CMA-ES at off-preset conditions, and on the ISO 8608 C road at 20 m/s (seed 1), where
+version 1 missed the crest factor's basin (version 3 finds it through the refined stencil). The grid is
+``Problem.reference_grid`` per axis: 9 on the step, 11 on sampled roads (with 9, that ISO basin is missed).
 ``method="legacy"`` runs version 1 (one grid per objective, one scipy Nelder-Mead start at a time) for
 benchmarks.
 """
@@ -34,10 +42,26 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-SOLVER_VERSION = 2
+SOLVER_VERSION = 3
 
-#: Each Nelder-Mead run stops at this simplex spread in x (normalised) or relative spread in f.
+#: Each Nelder-Mead run stops at this simplex spread in x (normalised) or relative spread in f ...
 XATOL, FRTOL = 1e-9, 1e-10
+#: ... except the first of each start, which only has to find the face of the box the minimum lies on.
+FIRST_XATOL, FIRST_FRTOL = 1e-5, 1e-4
+#: Steps inwards (normalised) that test whether a coordinate on a face of the box should leave it: it does when
+#: one lowers f by more than KKT_RTOL of it (a minimum closer to the face than that is worth less than 1e-9).
+KKT_STEPS, KKT_RTOL = np.array([1e-6, 1e-4]), 1e-10
+#: How often a coordinate may be sent back inside by the KKT test.
+MAX_RELEASES = 1
+#: A coordinate that ends a run this close (normalised) to a face is tried on the face.
+SNAP = 1e-3
+#: A start is restarted (simplex ten times smaller) while a run lowers it by more than this fraction.
+RESTART_RTOL = 1e-10
+#: A settled start this far (relative) above its objective's best is not refined further (after a run to the
+#: loose tolerance, after one to the tight one).
+FIRST_SETTLED_MARGIN, SETTLED_MARGIN = 5e-2, 1e-2
+#: Nelder-Mead runs per start at most.
+MAX_RUNS = 12
 
 Metrics = Mapping[str, np.ndarray]
 
@@ -120,39 +144,55 @@ def grid_values(metrics_fn: Callable[[np.ndarray], Metrics], bounds: np.ndarray,
     return GridValues(grid=grid, U=U, metrics=M, nfev=U.shape[0])
 
 
-def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarray, *, xatol: float,
-                         frtol: float, maxiter: int):
-    """Lock-step bounded Nelder-Mead from starts ``U0`` ``(S, d)`` (values ``F0``), initial step ``scale``.
+def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarray, free: np.ndarray, *,
+                         xatol: float, frtol: float, maxiter: int, face_stop: np.ndarray | None = None):
+    """Lock-step bounded Nelder-Mead from starts ``U0`` ``(S, d)`` (values ``F0``), initial step ``scale``, each in
+    the face of the box spanned by its ``free`` coordinates ``(S, d)`` (the others stay where they are).
 
-    ``f_rows(U, rows)`` evaluates points ``U`` ``(m, d)`` in ``[0, 1]^d``, row ``i`` for start ``rows[i]``.
-    Each simplex stops when its spread in ``x`` is ``<= xatol`` or in ``f`` is ``<= frtol |f_best|``.
-    Returns the best vertex and value of every start and the evaluations used.
+    A start with ``k`` free coordinates has a simplex of ``k + 1`` vertices (vertex ``j + 1`` steps the ``j``-th
+    free coordinate inwards); every Nelder-Mead point is an affine combination of them, so the fixed coordinates
+    never move. ``f_rows(U, rows)`` evaluates points ``U`` ``(m, d)`` in ``[0, 1]^d``, row ``i`` for start
+    ``rows[i]``. Each simplex stops when its spread in ``x`` is ``<= xatol`` or in ``f`` is ``<= frtol |f_best|``,
+    or when its best vertex reaches a face of the box along a coordinate marked in ``face_stop`` ``(S, d)`` (a
+    simplex squashed against a face crawls; the caller restarts it in that face).
+    Returns the best vertex and value of every start, the evaluations used and whether each start stopped on
+    the tolerances (rather than on a face or at ``maxiter``).
     """
     S, d = U0.shape
-    # initial simplex: each axis stepped inwards (away from the nearer face), as version 1 did
+    face_stop = np.zeros((S, d), dtype=bool) if face_stop is None else face_stop
+    nv = d + 1
+    k = free.sum(axis=1)
+    used = np.arange(nv)[None, :] <= k[:, None]  # vertices 0..k of each start
     sign = np.where(U0 < 0.5, 1.0, -1.0)
-    sim = np.repeat(U0[:, None, :], d + 1, axis=1)
-    for j in range(d):
-        sim[:, j + 1, j] = np.clip(U0[:, j] + scale * sign[:, j], 0.0, 1.0)
-    fs = np.empty((S, d + 1))
+    sim = np.repeat(U0[:, None, :], nv, axis=1)
+    rows, cols = np.nonzero(free)
+    verts = (np.cumsum(free, axis=1) - 1)[rows, cols] + 1
+    sim[rows, verts, cols] = np.clip(U0[rows, cols] + scale[rows] * sign[rows, cols], 0.0, 1.0)
+    fs = np.full((S, nv), np.inf)  # unused vertices stay at +inf: sorted last, never touched
     fs[:, 0] = F0
-    rows = np.repeat(np.arange(S), d)
-    fs[:, 1:] = f_rows(sim[:, 1:].reshape(-1, d), rows).reshape(S, d)
-    nfev = S * d
-    active = np.ones(S, dtype=bool)
+    if rows.size:
+        fs[rows, verts] = f_rows(sim[rows, verts], rows)
+    nfev = int(rows.size)
+    active = k > 0
+    face_hit = np.zeros(S, dtype=bool)
     for _ in range(maxiter):
         order = np.argsort(fs, axis=1, kind="stable")
         sim = np.take_along_axis(sim, order[..., None], axis=1)
         fs = np.take_along_axis(fs, order, axis=1)
-        xspread = np.abs(sim[:, 1:] - sim[:, :1]).max(axis=(1, 2))
-        fspread = fs[:, -1] - fs[:, 0]
-        active &= ~((xspread <= xatol) | (fspread <= frtol * np.abs(fs[:, 0])))
+        rng = np.arange(S)
+        xspread = np.where(used[..., None], np.abs(sim - sim[:, :1]), 0.0).max(axis=(1, 2))
+        fspread = fs[rng, k] - fs[:, 0]
+        on_face = (face_stop & ((sim[:, 0] <= 0.0) | (sim[:, 0] >= 1.0))).any(axis=1)
+        face_hit |= active & on_face
+        active &= ~((xspread <= xatol) | (fspread <= frtol * np.abs(fs[:, 0])) | on_face)
         A = np.flatnonzero(active)
         if A.size == 0:
             break
-        c = sim[A, :-1].mean(axis=1)
-        xw, fw = sim[A, -1], fs[A, -1]
-        f0, fsec = fs[A, 0], fs[A, -2]
+        kA = k[A]
+        below = np.arange(nv)[None, :] < kA[:, None]  # all but the worst
+        c = (sim[A] * below[..., None]).sum(axis=1) / kA[:, None]
+        xw, fw = sim[A, kA], fs[A, kA]
+        f0, fsec = fs[A, 0], fs[A, kA - 1]
         xr = np.clip(2.0 * c - xw, 0.0, 1.0)
         fr = f_rows(xr, A)
         nfev += A.size
@@ -175,15 +215,34 @@ def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarr
         ok_c = contract & np.where(outside, f2 <= fr, f2 < fw)
         new_x[ok_c], new_f[ok_c] = x2[ok_c], f2[ok_c]
         replace = expand | accept_r | ok_c
-        sim[A[replace], -1], fs[A[replace], -1] = new_x[replace], new_f[replace]
+        sim[A[replace], kA[replace]], fs[A[replace], kA[replace]] = new_x[replace], new_f[replace]
         shrink = A[contract & ~ok_c]
         if shrink.size:
-            best = sim[shrink, :1]
-            sim[shrink, 1:] = best + 0.5 * (sim[shrink, 1:] - best)
-            fs[shrink, 1:] = f_rows(sim[shrink, 1:].reshape(-1, d), np.repeat(shrink, d)).reshape(-1, d)
-            nfev += shrink.size * d
-    k = np.argmin(fs, axis=1)
-    return sim[np.arange(S), k], fs[np.arange(S), k], nfev
+            sr, sv = np.nonzero(used[shrink] & (np.arange(nv)[None, :] > 0))
+            sr = shrink[sr]
+            sim[sr, sv] = sim[sr, 0] + 0.5 * (sim[sr, sv] - sim[sr, 0])
+            fs[sr, sv] = f_rows(sim[sr, sv], sr)
+            nfev += int(sr.size)
+    best = np.argmin(fs, axis=1)
+    converged = ~active & ~face_hit  # stopped by the tolerances, not by a face or maxiter
+    return sim[np.arange(S), best], fs[np.arange(S), best], nfev, converged
+
+
+def _kkt_release(f_rows, u: np.ndarray, fu: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """Fixed coordinates (on a face of the box) along which a step inwards (:data:`KKT_STEPS`) lowers ``f`` by
+    more than :data:`KKT_RTOL` of it: ``(S, d)``. All probes in one call."""
+    rows, cols = np.nonzero(fixed)
+    release = np.zeros_like(fixed)
+    if rows.size:
+        n = rows.size
+        probe = np.repeat(u[rows], len(KKT_STEPS), axis=0)
+        steps = np.tile(KKT_STEPS, n)
+        at = np.repeat(np.arange(n), len(KKT_STEPS))
+        c = cols[at]
+        probe[np.arange(probe.shape[0]), c] = np.where(u[rows[at], c] < 0.5, steps, 1.0 - steps)
+        lower = (f_rows(probe, rows[at]) < fu[rows[at]] - KKT_RTOL * np.abs(fu[rows[at]])).reshape(n, -1).any(1)
+        release[rows[lower], cols[lower]] = True
+    return release
 
 
 def reference_minima(
@@ -194,6 +253,7 @@ def reference_minima(
     grid: int = 11,
     starts: int = 4,
     best: int = 8,
+    refine: int = 4,
     x0: np.ndarray | None = None,
     grid_vals: GridValues | None = None,
     maxiter: int = 2000,
@@ -209,14 +269,15 @@ def reference_minima(
         ``{objective: g}`` with ``g(metrics) -> (n,)``, e.g. ``{"HA": lambda m: m["HA"]}``.
     bounds : ndarray ``(d, 2)``
         The design box.
-    grid, starts, best : int
-        Grid points per axis; local minima and lowest grid points polished per objective.
+    grid, starts, best, refine : int
+        Grid points per axis; local minima and lowest grid points polished per objective; lowest grid points
+        refined on a half-cell stencil per objective, whose lowest ``refine`` points are polished too.
     x0 : ndarray ``(d,)`` or ``(k, d)``, optional
         Warm starts (physical units) polished for every objective besides the grid's.
     grid_vals : GridValues, optional
         A grid already evaluated by :func:`grid_values` (same box and ``grid``) to reuse.
     maxiter : int
-        Nelder-Mead iterations per restart.
+        Nelder-Mead iterations per run.
 
     Returns
     -------
@@ -226,7 +287,7 @@ def reference_minima(
     """
     box = _Box(bounds)
     d = box.bounds.shape[0]
-    for name, value in (("starts", starts), ("best", best), ("maxiter", maxiter)):
+    for name, value in (("starts", starts), ("best", best), ("refine", refine), ("maxiter", maxiter)):
         if not (isinstance(value, int) and value >= 0):
             raise ValueError(f"{name} must be a non-negative integer, got {value!r}")
     if grid_vals is None:
@@ -241,35 +302,59 @@ def reference_minima(
     warm = box.to_u(warm)
     names = list(objectives)
     fns = [objectives[k] for k in names]
-    start_u, start_obj = [], []
-    for o, g in enumerate(fns):
-        F = np.asarray(g(grid_vals.metrics), dtype=float)
-        idx = list(_grid_local_minima(F.reshape((G,) * d))[:starts])
-        for k in np.argsort(F, kind="stable")[:best]:
-            if k not in idx:
-                idx.append(k)
-        pts = np.vstack([U[idx], warm])
-        start_u.append(np.unique(pts, axis=0) if len(pts) else pts)
-        start_obj.append(np.full(len(start_u[-1]), o))
-    U0 = np.vstack(start_u)
-    owner = np.concatenate(start_obj)
     nfev_obj = np.zeros(len(names), dtype=int)
 
-    def f_rows(Upts: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    def f_objs(Upts: np.ndarray, objs: np.ndarray) -> np.ndarray:
+        # values of points Upts (m, d), point i for objective objs[i], in one call of the evaluator
         M = metrics_fn(box.to_x(Upts))
-        out = np.empty(len(rows))
-        objs = owner[rows]
+        out = np.empty(len(objs))
         for o in np.unique(objs):
             sel = objs == o
             out[sel] = np.asarray(fns[o]({k: v[sel] for k, v in M.items()}), dtype=float)
             nfev_obj[o] += int(sel.sum())
         return out
 
+    grid_F = [np.asarray(g(grid_vals.metrics), dtype=float) for g in fns]
+    # A basin narrower than a grid cell shows up next to a low grid point: around each objective's `refine`
+    # lowest grid points, a stencil of half a cell (3^d - 1 points) is evaluated, all objectives in one batch,
+    # and its `refine` lowest points become starts too.
+    refined = [np.empty((0, d)) for _ in names]
+    if refine:
+        offsets = 0.5 / (G - 1) * np.array(list(itertools.product((-1.0, 0.0, 1.0), repeat=d)))
+        offsets = offsets[np.any(offsets != 0, axis=1)]
+        pts, objs = [], []
+        for o, F in enumerate(grid_F):
+            around = U[np.argsort(F, kind="stable")[:refine]]
+            P = np.unique(np.clip((around[:, None, :] + offsets).reshape(-1, d), 0.0, 1.0), axis=0)
+            pts.append(P)
+            objs.append(np.full(len(P), o))
+        P, objs = np.vstack(pts), np.concatenate(objs)
+        FP = f_objs(P, objs)
+        for o in range(len(names)):
+            mine = np.flatnonzero(objs == o)
+            refined[o] = P[mine[np.argsort(FP[mine], kind="stable")[:refine]]]
+    start_u, start_obj = [], []
+    for o, F in enumerate(grid_F):
+        idx = list(_grid_local_minima(F.reshape((G,) * d))[:starts])
+        for k in np.argsort(F, kind="stable")[:best]:
+            if k not in idx:
+                idx.append(k)
+        pts = np.vstack([U[idx], refined[o], warm])
+        start_u.append(np.unique(pts, axis=0) if len(pts) else pts)
+        start_obj.append(np.full(len(start_u[-1]), o))
+    U0 = np.vstack(start_u)
+    owner = np.concatenate(start_obj)
+
+    def f_rows(Upts: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return f_objs(Upts, owner[rows])
+
     F0 = f_rows(U0, np.arange(len(U0)))
     u, fu = U0.copy(), F0
     scale = np.full(len(U0), 1.0 / (G - 1))
+    free = np.ones(U0.shape, dtype=bool)
+    n_released = np.zeros(U0.shape, dtype=int)  # times the KKT test sent a coordinate back inside
     still = np.ones(len(U0), dtype=bool)
-    for restart in range(8):
+    for run in range(MAX_RUNS):
         S = np.flatnonzero(still)
         if S.size == 0:
             break
@@ -277,15 +362,43 @@ def reference_minima(
         def f_sub(Upts, rows, S=S):
             return f_rows(Upts, S[rows])
 
-        un, fn, _ = _batched_nelder_mead(f_sub, u[S], fu[S], scale[S], xatol=XATOL, frtol=FRTOL,
-                                         maxiter=maxiter)
-        improved = fu[S] - fn > 1e-13 * np.abs(fu[S])
+        # the first run to a loose tolerance (it finds each start's basin and face), the others to the tight one;
+        # a run whose best point reaches a face (along a coordinate that started inside) stops there: a simplex
+        # squashed against a face crawls; the next run goes on in the face
+        xatol, frtol = (FIRST_XATOL, FIRST_FRTOL) if run == 0 else (XATOL, FRTOL)
+        face_stop = free[S] & (u[S] > 0.0) & (u[S] < 1.0)
+        un, fn, _, converged = _batched_nelder_mead(f_sub, u[S], fu[S], scale[S], free[S], xatol=xatol,
+                                                    frtol=frtol, maxiter=maxiter, face_stop=face_stop)
+        improved = fu[S] - fn > RESTART_RTOL * np.abs(fu[S])
         better = fn < fu[S]
         u[S[better]], fu[S[better]] = np.clip(un[better], 0, 1), fn[better]
-        still[S[~improved]] = False
-        scale = np.maximum(scale * 0.1, 1e-6)
+        # coordinates that ended within SNAP of a face are tried on it (all of a start's at once); kept if no worse
+        near = free[S] & (np.minimum(u[S], 1.0 - u[S]) < SNAP) & (u[S] > 0.0) & (u[S] < 1.0)
+        ns = np.flatnonzero(near.any(axis=1))
+        if ns.size:
+            snapped = np.where(near[ns], np.round(u[S[ns]]), u[S[ns]])
+            f_snap = f_sub(snapped, ns)
+            ok = f_snap <= fu[S[ns]]
+            u[S[ns[ok]]], fu[S[ns[ok]]] = snapped[ok], f_snap[ok]
+        # active set: coordinates on a face stay there, unless a small step inwards lowers f (once per
+        # coordinate: one that a run brings back to its face after that stays there)
+        on_face = (u[S] <= 0.0) | (u[S] >= 1.0)
+        release = _kkt_release(f_sub, u[S], fu[S], on_face & (n_released[S] < MAX_RELEASES))
+        new_free = ~on_face | release
+        n_released[S] += release
+        changed = (new_free != free[S]).any(axis=1)
+        free[S] = new_free
+        still[S] = (improved | changed | (run == 0)) & new_free.any(axis=1)
+        # A start whose run converged (not stopped on a face) at a point well above its objective's best has
+        # settled in a poorer basin: restarts with ever smaller simplices cannot take it below the best.
+        settled = np.zeros(len(U0), dtype=bool)
+        settled[S] = converged
+        margin = FIRST_SETTLED_MARGIN if run == 0 else SETTLED_MARGIN
+        best_of = np.array([fu[owner == o].min() for o in range(len(names))])
+        still &= ~(settled & (fu > best_of[owner] + margin * np.abs(best_of[owner])))
+        scale[S] = np.where(changed, np.maximum(scale[S], 0.1 / (G - 1)), np.maximum(scale[S] * 0.1, 1e-6))
         if progress is not None:
-            progress(f"restart {restart + 1}: {int(still.sum())} of {len(U0)} starts still improving")
+            progress(f"run {run + 1}: {int(still.sum())} of {len(U0)} starts still improving")
     results = {}
     for o, name in enumerate(names):
         mine = np.flatnonzero(owner == o)

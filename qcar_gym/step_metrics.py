@@ -135,20 +135,21 @@ def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarr
     return peak
 
 
-def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.ndarray | None = None
-                 ) -> dict[str, np.ndarray]:
+def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.ndarray | None = None, *,
+                 vdv: bool = True) -> dict[str, np.ndarray]:
     """Metrics ``HA, CF, SD, TD, SMA, VDV`` of the step response for validated designs ``X`` ``(n, 4)``.
 
     ``h`` defaults to ``params.h``. Integrals are exact; CF uses the samples ``t_k = k dt``, ``k = 0..T/dt``.
-    ``m`` ``(n,)``: each row's driver mass [kg] (default ``params.m`` for every row).
+    ``m`` ``(n,)``: each row's driver mass [kg] (default ``params.m`` for every row). ``vdv=False`` leaves
+    ``VDV`` out (a quarter of the work; the reference solver needs it only for the VDV objective).
     """
     X = np.atleast_2d(X)
-    parts = [_step_metrics_chunk(params, X[i : i + _CHUNK], h, None if m is None else m[i : i + _CHUNK])
+    parts = [_step_metrics_chunk(params, X[i : i + _CHUNK], h, None if m is None else m[i : i + _CHUNK], vdv)
              for i in range(0, X.shape[0], _CHUNK)]
     return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
 
-def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.ndarray | None
+def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.ndarray | None, vdv: bool = True
                         ) -> dict[str, np.ndarray]:
     h = params.h if h is None else float(h)
     T = params.T
@@ -182,6 +183,21 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.nd
     ms = _quad(r_at, _sum_exp(S2, cmul(cmul(eT2, mu[:, :, None]), mu[:, None, :]), params.dt, n_samples)) / n_samples
     peak = _peak(r_at, lam, params.dt, n_samples)
     out["CF"] = peak / np.sqrt(ms)
+    if vdv:
+        out["VDV"] = _vdv(r_at, lam, eT, T)
+    bad = np.flatnonzero(~(cond.max(axis=1) < _modes_module.COND_LIMIT))
+    if bad.size:
+        row_m = () if m is None else (m[bad],)  # per-row driver masses, when given
+        resp = simulate(params, X[bad], StepRoad(h).profile(params.t, h), *row_m)
+        slow = response_metrics(resp, params.dt)
+        for key in out:
+            out[key][bad] = slow[key]
+    return {key: out[key] for key in METRICS if key in out}
+
+
+def _vdv(r_at: np.ndarray, lam: np.ndarray, eT: np.ndarray, T: float) -> np.ndarray:
+    """``(int_0^T a^4 dt)^(1/4)`` of ``a = Re sum_i r_i exp(lam_i t)``, exactly (``eT = exp(lam T)``)."""
+    n = lam.shape[0]
     # int a^4: pairs first (36), then products of two pairs (330 multisets), in real arithmetic on contiguous
     # real and imaginary parts (batch-independent like cmul, and no complex BLAS call: see _row_sum)
     r2 = cmul(r_at[:, _PAIR_I], r_at[:, _PAIR_J])
@@ -201,13 +217,4 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.nd
             re = rr_re[:, U] * rr_re[:, V] - rr_im[:, U] * rr_im[:, V]
             im = rr_re[:, U] * rr_im[:, V] + rr_im[:, U] * rr_re[:, V]
             a4[rows] = _row_sum((re * E4.real - im * E4.imag) * weights)  # Re(rr E4), weighted
-    out["VDV"] = np.maximum(a4, 0.0) ** 0.25
-
-    bad = np.flatnonzero(~(cond.max(axis=1) < _modes_module.COND_LIMIT))
-    if bad.size:
-        row_m = () if m is None else (m[bad],)  # per-row driver masses, when given
-        resp = simulate(params, X[bad], StepRoad(h).profile(params.t, h), *row_m)
-        slow = response_metrics(resp, params.dt)
-        for key in out:
-            out[key][bad] = slow[key]
-    return {key: out[key] for key in METRICS}
+    return np.maximum(a4, 0.0) ** 0.25

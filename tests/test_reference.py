@@ -1,4 +1,4 @@
-"""The reference solver (version 2) against independent expectations: analytic minima, a basin narrower than a
+"""The reference solver (version 3) against independent expectations: analytic minima, a basin narrower than a
 grid cell, dense seeded random samples and CMA-ES at conditions off the paper preset."""
 
 import numpy as np
