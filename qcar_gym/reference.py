@@ -51,8 +51,12 @@ FIRST_XATOL, FIRST_FRTOL = 1e-5, 1e-4
 #: Steps inwards (normalised) that test whether a coordinate on a face of the box should leave it: it does when
 #: one lowers f by more than KKT_RTOL of it (a minimum closer to the face than that is worth less than 1e-9).
 KKT_STEPS, KKT_RTOL = np.array([1e-6, 1e-4]), 1e-10
+#: Steps inwards (normalised) of the line search along a released coordinate.
+LINE_STEPS = 1e-6 * 4.0 ** np.arange(10)
+#: After the loose run, a start this close (normalised, max-norm) to a better one of its objective is dropped.
+DUPLICATE_DIST = 1e-3
 #: How often a coordinate may be sent back inside by the KKT test.
-MAX_RELEASES = 1
+MAX_RELEASES = 2
 #: A coordinate that ends a run this close (normalised) to a face is tried on the face.
 SNAP = 1e-3
 #: A start is restarted (simplex ten times smaller) while a run lowers it by more than this fraction.
@@ -228,21 +232,60 @@ def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarr
     return sim[np.arange(S), best], fs[np.arange(S), best], nfev, converged
 
 
-def _kkt_release(f_rows, u: np.ndarray, fu: np.ndarray, fixed: np.ndarray) -> np.ndarray:
-    """Fixed coordinates (on a face of the box) along which a step inwards (:data:`KKT_STEPS`) lowers ``f`` by
-    more than :data:`KKT_RTOL` of it: ``(S, d)``. All probes in one call."""
+def _duplicates(u: np.ndarray, fu: np.ndarray, owner: np.ndarray, alive: np.ndarray, dist: float) -> np.ndarray:
+    """Starts of ``alive`` within ``dist`` (max-norm) of a better (or equal, earlier) live start of the same
+    objective: the same basin, polished once."""
+    dup = np.zeros(len(u), dtype=bool)
+    for o in np.unique(owner):
+        idx = np.flatnonzero(alive & (owner == o))
+        idx = idx[np.argsort(fu[idx], kind="stable")]
+        kept: list[int] = []
+        for i in idx:
+            if kept and np.abs(u[kept] - u[i]).max(axis=1).min() <= dist:
+                dup[i] = True
+            else:
+                kept.append(i)
+    return dup
+
+
+def _kkt_release(f_rows, u: np.ndarray, fu: np.ndarray, fixed: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The KKT test of coordinates on a face of the box, with a line search inwards along those that fail it.
+
+    A fixed coordinate is released when a step inwards of :data:`KKT_STEPS` lowers ``f`` by more than
+    :data:`KKT_RTOL` of it; along each released coordinate the steps :data:`LINE_STEPS` are tried (one call for
+    all probes, one for all line points) and each start moves to its lowest line point. Returns the released
+    coordinates ``(S, d)``, the new points and values, and each start's distance moved (``inf``: not moved)."""
     rows, cols = np.nonzero(fixed)
     release = np.zeros_like(fixed)
+    u, fu = u.copy(), fu.copy()
+    moved = np.full(len(u), np.inf)
+    if rows.size == 0:
+        return release, u, fu, moved
+
+    def inwards(r, c, t):
+        pts = u[r].copy()
+        pts[np.arange(len(r)), c] = np.where(u[r, c] < 0.5, t, 1.0 - t)
+        return pts
+
+    k = len(KKT_STEPS)
+    at = np.repeat(np.arange(rows.size), k)
+    lower = (f_rows(inwards(rows[at], cols[at], np.tile(KKT_STEPS, rows.size)), rows[at])
+             < fu[rows[at]] - KKT_RTOL * np.abs(fu[rows[at]])).reshape(rows.size, k).any(axis=1)
+    rows, cols = rows[lower], cols[lower]
+    release[rows, cols] = True
     if rows.size:
-        n = rows.size
-        probe = np.repeat(u[rows], len(KKT_STEPS), axis=0)
-        steps = np.tile(KKT_STEPS, n)
-        at = np.repeat(np.arange(n), len(KKT_STEPS))
-        c = cols[at]
-        probe[np.arange(probe.shape[0]), c] = np.where(u[rows[at], c] < 0.5, steps, 1.0 - steps)
-        lower = (f_rows(probe, rows[at]) < fu[rows[at]] - KKT_RTOL * np.abs(fu[rows[at]])).reshape(n, -1).any(1)
-        release[rows[lower], cols[lower]] = True
-    return release
+        k = len(LINE_STEPS)
+        at = np.repeat(np.arange(rows.size), k)
+        t = np.tile(LINE_STEPS, rows.size)
+        pts = inwards(rows[at], cols[at], t)
+        f = f_rows(pts, rows[at])
+        for i in np.unique(rows):
+            mine = np.flatnonzero(rows[at] == i)
+            j = mine[np.argmin(f[mine])]
+            if f[j] < fu[i]:
+                u[i], fu[i], moved[i] = pts[j], f[j], t[j]
+    return release, u, fu, moved
 
 
 def reference_minima(
@@ -383,7 +426,7 @@ def reference_minima(
         # active set: coordinates on a face stay there, unless a small step inwards lowers f (once per
         # coordinate: one that a run brings back to its face after that stays there)
         on_face = (u[S] <= 0.0) | (u[S] >= 1.0)
-        release = _kkt_release(f_sub, u[S], fu[S], on_face & (n_released[S] < MAX_RELEASES))
+        release, u[S], fu[S], moved = _kkt_release(f_sub, u[S], fu[S], on_face & (n_released[S] < MAX_RELEASES))
         new_free = ~on_face | release
         n_released[S] += release
         changed = (new_free != free[S]).any(axis=1)
@@ -396,7 +439,12 @@ def reference_minima(
         margin = FIRST_SETTLED_MARGIN if run == 0 else SETTLED_MARGIN
         best_of = np.array([fu[owner == o].min() for o in range(len(names))])
         still &= ~(settled & (fu > best_of[owner] + margin * np.abs(best_of[owner])))
+        if run == 0:
+            still &= ~_duplicates(u, fu, owner, still, DUPLICATE_DIST)
+        # next simplex: ten times smaller; on a new face, a tenth of a cell; after a move off a face, no larger
+        # than the distance moved (a larger one would clip back onto the face)
         scale[S] = np.where(changed, np.maximum(scale[S], 0.1 / (G - 1)), np.maximum(scale[S] * 0.1, 1e-6))
+        scale[S] = np.minimum(scale[S], moved)
         if progress is not None:
             progress(f"run {run + 1}: {int(still.sum())} of {len(U0)} starts still improving")
     results = {}
@@ -415,7 +463,7 @@ def reference_minimum(
     *,
     grid: int = 11,
     starts: int = 4,
-    best: int = 8,
+    best: int = 4,
     x0: np.ndarray | None = None,
     method: str = "batched",
     maxfev: int = 3000,
