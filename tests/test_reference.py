@@ -121,3 +121,19 @@ def test_iso_road_cf_basin_narrower_than_a_cell_slow():
     assert cf.min() >= ref.fun * (1 - 1e-9)
     for seed in (1, 2):
         assert _cma_best(prob.objective("CF"), prob, seed) >= ref.fun * (1 - 1e-6), seed
+
+
+def test_minimum_just_off_a_face_not_missed():
+    """m = 70 kg, SD: the minimum has k_c 0.14 % of its range above the bound (2524.7 N/m), k_s and c_s on theirs.
+    An active-set solver that fixes k_c on its face misses it by 1.6e-5 (measured); a dense sample of the band
+    next to that face, with k_s and c_s on their faces, must not beat the reference."""
+    prob = qcar_gym.make_problem("paper", m=70.0)
+    ref = prob.solve_reference("SD")
+    lo, hi = prob.bounds.T
+    rng = np.random.default_rng(70)
+    X = np.column_stack([lo[0] + rng.random(20_000) * 0.005 * (hi[0] - lo[0]),
+                         lo[1] + rng.random(20_000) * (hi[1] - lo[1]) * 0.1,
+                         np.full(20_000, hi[2]), np.full(20_000, hi[3])])
+    X[:, 1] = np.clip(190.0 + rng.random(20_000) * 10.0, lo[1], hi[1])
+    assert prob.metrics(X)["SD"].min() >= ref.fun * (1 - 1e-9)
+    assert ref.x[0] > lo[0]  # off the face
