@@ -22,7 +22,8 @@ Method (no randomness), solver version 3:
    a face is sent back inside (once) when a step of ``1e-6`` or ``1e-4`` inwards lowers ``f`` (a KKT test).
    A start stops when a run no longer improves it by more than ``RESTART_RTOL`` and its face is unchanged, or
    when its run converged at a value well above its objective's best (5 % after the loose run, 1 % after a tight
-   one: restarts with smaller simplices cannot take a settled local minimum below the best).
+   one: restarts with smaller simplices cannot take a settled local minimum below the best); after the loose
+   run, starts within ``DUPLICATE_DIST`` of a better start of the same objective are dropped (same basin).
 4. The best polished point of each objective is its answer.
 
 What makes it global is the grid, the refined stencil and the many starts; a basin narrower than half a cell
@@ -183,9 +184,8 @@ def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarr
         order = np.argsort(fs, axis=1, kind="stable")
         sim = np.take_along_axis(sim, order[..., None], axis=1)
         fs = np.take_along_axis(fs, order, axis=1)
-        rng = np.arange(S)
         xspread = np.where(used[..., None], np.abs(sim - sim[:, :1]), 0.0).max(axis=(1, 2))
-        fspread = fs[rng, k] - fs[:, 0]
+        fspread = fs[np.arange(S), k] - fs[:, 0]  # worst used vertex minus best
         on_face = (face_stop & ((sim[:, 0] <= 0.0) | (sim[:, 0] >= 1.0))).any(axis=1)
         face_hit |= active & on_face
         active &= ~((xspread <= xatol) | (fspread <= frtol * np.abs(fs[:, 0])) | on_face)
