@@ -79,11 +79,17 @@ def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
         a = read_method(cfg.out, spec, method, 0, cfg.master_seed)
         b = read_method(again.out, again.amortised[0], method, 0, again.master_seed)
         assert a["curve"] == b["curve"] and a["designs"] == b["designs"], method
-    other = HeldOutSet(AmortisedSpec(**{**{k: v for k, v in TINY.items() if k not in ("ranges", "options", "methods",
-                                                                                      "dataset_sizes")}},
-                                  ranges=spec.ranges), master_seed=4)
+    # another master seed, another test set. Sets of ONE condition (each costs a reference solve): the draws are
+    # seeded by master seed and track name, not by the size, so it is the first condition of the set of three.
+    fields = {k: v for k, v in TINY.items() if k not in ("ranges", "options", "methods", "dataset_sizes")}
+
+    def first_condition(master_seed):
+        return HeldOutSet(AmortisedSpec(**{**fields, "test_size": 1}, ranges=spec.ranges),
+                          master_seed=master_seed).conditions
+
     first = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())["conditions"]
-    assert other.conditions != first  # another master seed, another test set
+    assert first_condition(cfg.master_seed) == first[:1]  # like is compared with like below
+    assert first_condition(4) != first[:1]
 
 
 def test_report_section(tiny_run):

@@ -400,7 +400,11 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     runner.run_sweep(config, progress=False)
     saved = json.loads((out / runner.REFERENCES_FILE).read_text())
     prob = qcar_gym.make_problem("paper", m=80.0)
-    assert saved[prob.fingerprint()]["SD"]["fun"] == pytest.approx(prob.solve_reference("SD").fun, rel=1e-12)
+    # the file holds the optimum this process solved for this problem (memoised by fingerprint, a hash of the
+    # parameters: an entry of another problem would not be found under it) and the objective at its design
+    sd = saved[prob.fingerprint()]["SD"]
+    assert sd["fun"] == pytest.approx(prob.reference("SD").fun, rel=1e-12)
+    assert sd["fun"] == pytest.approx(float(prob.objective("SD")(np.array(sd["x"]))[0]), rel=1e-12)
     # A fresh process (a worker) knows nothing and must not solve again: it reads references.json.
     monkeypatch.setattr(problem_module, "_SOLVED", {})
 

@@ -183,7 +183,9 @@ def test_roads():
     assert not np.allclose(iso.profile(t, 0.0), ISO8608Road(road_class="C", speed=20.0, seed=8).profile(t, 0.0))
     assert iso.profile(t, 0.0)[0] == pytest.approx(0.0, abs=1e-15)
     # Variance over a long distance vs the one-sided PSD G_d(n) = G0 (n / n0)^-2 summed over the waves' bins.
-    long_t = np.arange(0, 2500.0, 0.02)  # 50 km at 20 m/s, a sample every 0.4 m
+    # 10 km at 20 m/s, a sample every 0.4 m: over 100 wavelengths of the longest wave (1/n_min = 91 m); the
+    # sample variance of 40 seeds lies within 0.4% of the sum (50 km: 0.1%), far inside the tolerance
+    long_t = np.arange(0, 500.0, 0.02)
     zl = iso.profile(long_t, 0.0)
     dn = (iso.n_max - iso.n_min) / iso.n_waves
     n = iso.n_min + dn * (np.arange(iso.n_waves) + 0.5)

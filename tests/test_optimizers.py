@@ -125,17 +125,27 @@ def test_sphere_clear_improvement_over_random(name, random_floor):
     assert _median_best(name, 1000, range(3)) < 0.05 * random_floor
 
 
-@pytest.mark.parametrize("name, seeds", [("ga", range(3)), ("rl", range(2))])
-def test_ga_and_rl_beat_random_on_sphere(name, seeds, random_floor):
-    assert _median_best(name, 1000, seeds) < 0.5 * random_floor
+@pytest.fixture(scope="module")
+def rl_sphere_runs():
+    """RL with its default options on the sphere at budget 1000, seeds 0 and 1 (run once, asserted on twice)."""
+    return [optimizers.minimize("rl", sphere, SPHERE_BOX, budget=1000, seed=s) for s in range(2)]
 
 
-def test_rl_policy_improves_during_training():
+def test_ga_beats_random_on_sphere(random_floor):
+    assert _median_best("ga", 1000, range(3)) < 0.5 * random_floor
+
+
+def test_rl_beats_random_on_sphere(rl_sphere_runs, random_floor):
+    assert float(np.median([r.fun for r in rl_sphere_runs])) < 0.5 * random_floor
+
+
+def test_rl_policy_improves_during_training(rl_sphere_runs):
     from optimizers.rl import RLOptions, plan_budget
     plan = plan_budget(1000, RLOptions())
     batch = plan.n_envs * plan.n_steps
-    for seed in range(2):
-        f = optimizers.minimize("rl", sphere, SPHERE_BOX, budget=1000, seed=seed).history.f
+    for res in rl_sphere_runs:
+        f = res.history.f
+        assert res.nfev == 1000
         assert np.median(f[plan.train - batch:plan.train]) < 0.2 * np.median(f[:batch])
 
 

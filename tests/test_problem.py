@@ -35,18 +35,25 @@ def test_mixed_objective_is_the_global_criterion(prob):
 
 # Re-deriving CF's minimum costs ~20 CPU-s (the others ~1.5 s each, measured on the 2-core machine): it runs with
 # -m slow; the dense-sample test below still checks CF's cached ideal value in the default suite.
+@pytest.fixture(scope="module")
+def rederived(prob):
+    """The reference solver run now (no cache) on every objective checked below but CF, in one call: one shared
+    grid and one batched polish (solving together equals solving alone: tests/test_reference.py)."""
+    return prob.solve_references([k for k in MIXED_TERMS if k != "CF"] + ["SMA", "mixed"])
+
+
 @pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k == "CF" else k for k in MIXED_TERMS])
-def test_ideal_point_rederived_matches_cache(prob, key):
+def test_ideal_point_rederived_matches_cache(prob, rederived, key):
     """Re-derive every individual minimum with the reference solver; the shipped cache must agree."""
-    fresh = prob.solve_reference(key)
+    fresh = prob.solve_reference(key) if key == "CF" else rederived[key]
     assert fresh.fun == pytest.approx(prob.ideal[key], rel=1e-6), key
 
 
 @pytest.mark.parametrize("key", ["SMA", "mixed"])
-def test_other_reference_optima_rederived_match_cache(prob, key):
+def test_other_reference_optima_rederived_match_cache(prob, rederived, key):
     """SMA and the mixed optimum (Table 1's other rows) re-derived too (mixed with the ideal point above)."""
     for key in (key,):
-        fresh = prob.solve_reference(key)
+        fresh = rederived[key]
         cached = prob.reference(key)
         assert fresh.fun == pytest.approx(cached.fun, rel=1e-6), key
         np.testing.assert_allclose(fresh.x, cached.x, rtol=1e-3, err_msg=key)
@@ -55,13 +62,13 @@ def test_other_reference_optima_rederived_match_cache(prob, key):
 def test_ideal_point_not_beaten_by_dense_random_sample(prob):
     X = prob.bounds[:, 0] + np.random.default_rng(1).random((40_000, 4)) * np.ptp(prob.bounds, axis=1)
     corners = np.array(np.meshgrid(*prob.bounds, indexing="ij")).reshape(4, -1).T
-    m = prob.metrics(np.vstack([X, corners]))
+    m = prob.evaluate(np.vstack([X, corners]))  # one simulation: the metrics and J_mixed (= objective("mixed"))
     for key in MIXED_TERMS:
         assert m[key].min() >= prob.ideal[key] * (1 - 1e-9), key
         # ... and the sample gets close, so the ideal is not an unreachable number either
         assert m[key].min() <= prob.ideal[key] * 1.10, key
     ref = prob.reference("mixed")
-    assert prob.objective("mixed")(np.vstack([X, corners])).min() >= ref.fun * (1 - 1e-9)
+    assert m["J_mixed"].min() >= ref.fun * (1 - 1e-9)
     assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-9)
 
 
@@ -87,8 +94,9 @@ def test_normalised_objective_independent_of_h_slow(prob):
 def test_normalised_objective_independent_of_h(prob):
     """The ideal point of h = 0.2 found by the reference solver scales as the metrics do (HA, SD, TD ~ h^2)."""
     big = qcar_gym.make_problem("paper", h=0.2)
+    solved = big.solve_references(["SD", "HA"])  # one grid and one batched polish for both
     for key, power in (("SD", 2), ("HA", 2)):
-        fresh = big.solve_reference(key)
+        fresh = solved[key]
         assert fresh.fun == pytest.approx(prob.ideal[key] * 10.0**power, rel=1e-6)
     X = prob.bounds[:, 0] + np.random.default_rng(2).random((50, 4)) * np.ptp(prob.bounds, axis=1)
     np.testing.assert_allclose(big.metrics(X)["CF"], prob.metrics(X)["CF"], rtol=1e-10)

@@ -19,13 +19,15 @@ def _no_solving(self, name, **kwargs):
 
 @pytest.fixture
 def empty_memo(monkeypatch):
-    """A process that has solved nothing yet (a fresh worker)."""
+    """A process that has solved nothing yet (a fresh worker). Only where the test needs it: the references a test
+    solves into an emptied memo are thrown away after it, and later tests would solve them again."""
     monkeypatch.setattr(problem_module, "_SOLVED", {})
 
 
 # "paper" and "ride" (other registered problems, e.g. "robust", solve references for minutes: not here)
 @pytest.mark.parametrize("name", ["paper", "ride"])
-def test_export_covers_the_problems_own_objectives_and_each_entry_is_its_design(name, empty_memo):
+def test_export_covers_the_problems_own_objectives_and_each_entry_is_its_design(name):
+    # whatever this process has solved already is exported as it is, the rest is solved now (and kept)
     prob = qcar_gym.make_problem(name)
     data = json.loads(json.dumps(export_references(prob)))  # plain JSON, as references.json holds it
     assert list(data) == [prob.fingerprint()]
@@ -40,7 +42,7 @@ def test_export_covers_the_problems_own_objectives_and_each_entry_is_its_design(
             assert (g <= 0).all(), (key, g)
 
 
-def test_ride_references_round_trip_into_a_fresh_process_without_solving(empty_memo, monkeypatch):
+def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeypatch):
     prob = qcar_gym.make_problem("ride", road_class="C", speed=20.0)
     data = json.loads(json.dumps(export_references(prob, ["AW_seat", "SD_rms"])))
     assert set(data[prob.fingerprint()]) == {"AW_seat", "SD_rms"}
@@ -61,7 +63,7 @@ def test_ride_references_round_trip_into_a_fresh_process_without_solving(empty_m
         other.reference("AW_seat")
 
 
-def test_paper_and_ride_references_share_one_file(empty_memo, monkeypatch):
+def test_paper_and_ride_references_share_one_file(monkeypatch):
     paper, ride = qcar_gym.make_problem("paper"), qcar_gym.make_problem("ride")
     data = {**export_references(paper, ["J_mixed", "HA"]), **export_references(ride, ["AW_seat"])}
     assert set(data) == {paper.fingerprint(), ride.fingerprint()}
