@@ -25,8 +25,7 @@ def test_registered():
 def test_gauss_legendre_mean_matches_dense_simpson(designs):
     prob = qcar_gym.make_problem("robust")
     e = prob.evaluate(designs)
-    # Simpson on 501 masses: within 3e-12 of Simpson on 4001 for these designs (measured), far below the tolerance
-    M = np.linspace(50.0, 110.0, 501)
+    M = np.linspace(50.0, 110.0, 2001)
     pm = prob.per_mass(designs, M)
     for k in prob._base_metrics:
         dense = simpson(pm[k], x=M, axis=1) / 60.0
