@@ -256,7 +256,10 @@ def test_exit_status_is_capped():
     assert r.exit_status == runner.MAX_EXIT_STATUS == 63
 
 
+@pytest.mark.slow
 def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
+    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the rows of a --jobs 2 sweep,
+    its suspects rerun in fresh pools, with the in-process ones.)"""
     _, out, _ = tiny_sweep
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "pool"))
     res = runner.run_sweep(config, jobs=2, progress=False)
@@ -362,7 +365,7 @@ def execute_or_die(run, out_dir):
     return runner.execute_run(run, out_dir)
 
 
-def test_a_dead_worker_fails_only_its_own_run(tmp_path, monkeypatch):
+def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
     config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
     monkeypatch.setattr(runner, "execute_run", execute_or_die)  # pickled by name: the workers import this module
     res = runner.run_sweep(config, jobs=2, progress=False)
@@ -372,6 +375,11 @@ def test_a_dead_worker_fails_only_its_own_run(tmp_path, monkeypatch):
     assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
     assert "BrokenProcessPool" in failed[0]["error"]
     assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 8
+    # every other run, in the pool or rerun in a fresh one, gives the in-process sweep's row (same config)
+    key = ("problem", "optimizer", "seed_index")
+    in_process = {tuple(r[k] for k in key): r for r in _without_wall(_rows(tiny_sweep[1]))}
+    ok = [r for r in _without_wall(rows) if not r["error"]]
+    assert len(ok) == 7 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
 
 
 OVERRIDDEN = """

@@ -33,11 +33,21 @@ name = "random"
 """
 
 
-def test_mo_bench_runs_resumes_and_reports(tmp_path, capsys):
-    out = tmp_path / "mo"
-    cfg = tmp_path / "mo.toml"
+@pytest.fixture(scope="module")
+def mo_sweep(tmp_path_factory):
+    """CONFIG run once in-process (--jobs 1): its folder, config file, exit status and the traces as first written
+    (test_mo_bench_runs_resumes_and_reports goes on in that folder; the pool test compares with the traces)."""
+    tmp = tmp_path_factory.mktemp("mo")
+    out, cfg = tmp / "mo", tmp / "mo.toml"
     cfg.write_text(CONFIG.format(out=out))
-    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress"]) == 0
+    status = main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress"])
+    traces = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
+    return out, cfg, status, traces
+
+
+def test_mo_bench_runs_resumes_and_reports(mo_sweep, capsys):
+    out, cfg, status, _ = mo_sweep
+    assert status == 0
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert len(rows) == 4 and all(r["nfev"] == "60" and not r["error"] for r in rows)
     for r in rows:  # seeds from the single-objective runner's derivation
@@ -100,15 +110,15 @@ def test_qcar_front_command(tmp_path):
     assert F[:, 1].min() == pytest.approx(prob.reference("SD").fun, rel=1e-9)
 
 
-def test_mo_bench_in_a_process_pool_matches_in_process(tmp_path):
+def test_mo_bench_in_a_process_pool_matches_in_process(mo_sweep, tmp_path):
     # --jobs 2 runs the same runs in spawned workers: identical traces (seeded), one row each
-    traces = {}
-    for jobs in ("1", "2"):
-        out = tmp_path / f"mo{jobs}"
-        cfg = tmp_path / f"mo{jobs}.toml"
-        cfg.write_text(CONFIG.format(out=out))
-        assert main(["bench", "--config", str(cfg), "--jobs", jobs, "--no-progress"]) == 0
-        traces[jobs] = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
+    out = tmp_path / "mo2"
+    cfg = tmp_path / "mo2.toml"
+    cfg.write_text(CONFIG.format(out=out))
+    assert main(["bench", "--config", str(cfg), "--jobs", "2", "--no-progress"]) == 0
+    assert mo_sweep[2] == 0
+    pool = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
+    traces = {"1": mo_sweep[3], "2": pool}
     assert traces["1"].keys() == traces["2"].keys() and len(traces["1"]) == 4
     for key, tr in traces["1"].items():
         np.testing.assert_array_equal(tr["X"], traces["2"][key]["X"])
