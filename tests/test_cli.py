@@ -1,9 +1,8 @@
-"""``qcar`` command-line smoke tests (run in-process through ``main`` and once as a real subprocess)."""
+"""``qcar`` command-line smoke tests, run in-process through ``main`` (``python -m qcar_gym.cli`` runs as a real
+process in tests/test_sweep_faults.py: the SIGTERM and Ctrl-C tests of ``qcar bench``)."""
 
 import json
 import pathlib
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -28,15 +27,13 @@ def test_evaluate_outside_box_is_a_clear_error(capsys):
     assert "k_c=100.0 is outside the design box [2500.0, 20000.0]" in err
 
 
-def test_reproduce_writes_table_and_figures(tmp_path):
+def test_reproduce_writes_table_and_figures(tmp_path, capsys):
     out = tmp_path / "paper"
-    proc = subprocess.run([sys.executable, "-m", "qcar_gym.cli", "reproduce", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    assert main(["reproduce", "--out", str(out)]) == 0
     names = {p.name for p in out.iterdir()}
     assert {"table1.md", "table1.csv"} <= names
     assert len([n for n in names if n.endswith(".png")]) == 5
-    assert str(out) in proc.stdout
+    assert str(out) in capsys.readouterr().out
     table = (out / "table1.md").read_text()
     for row in ("Classic (lower)", "Classic (upper)", "SMA", "HA", "CF", "SD", "TD", "Mixed"):
         assert f"| {row} |" in table

@@ -135,10 +135,14 @@ def test_ga_beats_random_on_sphere(random_floor):
     assert _median_best("ga", 1000, range(3)) < 0.5 * random_floor
 
 
+# The two RL-on-the-sphere checks (2 runs of 1000 evaluations, ~3 CPU-s) run with -m slow; the default suite checks
+# both properties on the paper's objective at budget 300: test_rl_learns_on_the_paper_objective.
+@pytest.mark.slow
 def test_rl_beats_random_on_sphere(rl_sphere_runs, random_floor):
     assert float(np.median([r.fun for r in rl_sphere_runs])) < 0.5 * random_floor
 
 
+@pytest.mark.slow
 def test_rl_policy_improves_during_training(rl_sphere_runs):
     from optimizers.rl import RLOptions, plan_budget
     plan = plan_budget(1000, RLOptions())
@@ -274,10 +278,18 @@ def test_rl_plan_spends_the_budget_exactly(budget, algo):
 
 
 def test_rl_learns_on_the_paper_objective(paper):
+    from optimizers.rl import RLOptions, plan_budget
+
     f, bounds, _ = paper
-    rl = optimizers.minimize("rl", f, bounds, budget=300, seed=0).fun
+    res = optimizers.minimize("rl", f, bounds, budget=300, seed=0)
     rnd = np.median([optimizers.minimize("random", f, bounds, budget=300, seed=s).fun for s in range(5)])
-    assert rl < 0.5 * rnd
+    assert res.fun < 0.5 * rnd
+    # ... and the policy itself improves: its last training batch against its first (the sampled actions)
+    plan = plan_budget(300, RLOptions())
+    batch = plan.n_envs * plan.n_steps
+    h = res.history.f
+    assert res.nfev == 300 and plan.train >= 4 * batch
+    assert np.median(h[plan.train - batch:plan.train]) < 0.2 * np.median(h[:batch])
 
 
 # The env as an objective -------------------------------------------------------------------------------
