@@ -24,8 +24,10 @@ def empty_memo(monkeypatch):
     monkeypatch.setattr(problem_module, "_SOLVED", {})
 
 
-# "paper" and "ride" (other registered problems, e.g. "robust", solve references for minutes: not here)
-@pytest.mark.parametrize("name", ["paper", "ride"])
+# "paper" and "ride" (other registered problems, e.g. "robust", solve references for minutes: not here). "ride"
+# solves its 7 constrained references (~2 CPU-s) and runs with -m slow; in the default suite the "paper" case
+# checks the export of every objective name and the round trips below export, import and check ride references.
+@pytest.mark.parametrize("name", ["paper", pytest.param("ride", marks=pytest.mark.slow)])
 def test_export_covers_the_problems_own_objectives_and_each_entry_is_its_design(name):
     # whatever this process has solved already is exported as it is, the rest is solved now (and kept)
     prob = qcar_gym.make_problem(name)
@@ -46,6 +48,10 @@ def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeyp
     prob = qcar_gym.make_problem("ride", road_class="C", speed=20.0)
     data = json.loads(json.dumps(export_references(prob, ["AW_seat", "SD_rms"])))
     assert set(data[prob.fingerprint()]) == {"AW_seat", "SD_rms"}
+    for key, e in data[prob.fingerprint()].items():  # each entry: a feasible design and its objective, recomputed
+        x = np.array(e["x"])
+        assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=1e-12)
+        assert (prob.constraint_function()(x) <= 0).all(), key
     monkeypatch.setattr(problem_module, "_SOLVED", {})  # the worker knows nothing ...
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference", _no_solving)  # ... and must not solve
     import_references(data)
