@@ -48,7 +48,7 @@ def test_epsilon_front_of_an_analytic_problem():
     def F(X):
         return np.column_stack([(X ** 2).sum(axis=1), ((X - [1.0, 0.0]) ** 2).sum(axis=1)])
 
-    front = epsilon_front(F, [[-1.0, 2.0], [-1.0, 1.0]], options=FrontOptions(n_eps=5, grid=7, starts=2, refine=1))
+    front = epsilon_front(F, [[-1.0, 2.0], [-1.0, 1.0]], options=FrontOptions(n_eps=6, grid=7, starts=2, refine=1))
     f1, f2 = front.F.T
     assert front.F.shape[0] >= 8
     np.testing.assert_allclose(f2, (1 - np.sqrt(f1)) ** 2, atol=1e-6)
