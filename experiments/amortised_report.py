@@ -65,8 +65,8 @@ def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def amortised_section(config: ExperimentConfig, out_dir: str | pathlib.Path) -> list[str]:
-    """Markdown lines of every amortised track (figures written into ``out_dir``)."""
+def amortised_section(config: ExperimentConfig, out_dir: str | pathlib.Path, *, figures: bool = True) -> list[str]:
+    """Markdown lines of every amortised track (figures written into ``out_dir`` unless ``figures=False``)."""
     out_dir = pathlib.Path(out_dir)
     lines: list[str] = []
     for spec in config.amortised:
@@ -87,10 +87,11 @@ def amortised_section(config: ExperimentConfig, out_dir: str | pathlib.Path) -> 
             failed += [(m, r["definition"]["seed_index"], r["error"]) for r in rs if r["error"]]
         missing = [m for m in spec.methods if m not in recs]
         if curves:
-            fig = f"amortised-{spec.name}.png"
-            _figure(spec, curves, out_dir / fig)
-            lines += [f"![{fig}]({fig})", "",
-                      "| method | total evaluations | median regret | worst regret | feasible designs |",
+            if figures:
+                fig = f"amortised-{spec.name}.png"
+                _figure(spec, curves, out_dir / fig)
+                lines += [f"![{fig}]({fig})", ""]
+            lines += ["| method | total evaluations | median regret | worst regret | feasible designs |",
                       "|---|---|---|---|---|"]
             for m, (ev, med, worst, feas) in curves.items():
                 for j in range(len(ev)):

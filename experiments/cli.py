@@ -117,7 +117,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .report import write_report  # matplotlib and scipy.stats load only now, when a report is written
 
     try:
-        report = write_report(result.out_dir)
+        report = write_report(result.out_dir, figures=not args.no_figures)
     except Exception as exc:  # noqa: BLE001 - the runs are done and kept; say what failed, distinctly
         print(f"qcar bench: {result.n_runs} runs done ({result.n_failed} failed), but the report failed: "
               f"{type(exc).__name__}: {exc}", file=sys.stderr)
@@ -142,10 +142,10 @@ def cmd_report(args: argparse.Namespace) -> int:
     if cfg.exists() and json.loads(cfg.read_text()).get("experiment", {}).get("track") == "mo":
         from .mo_report import write_mo_report
 
-        print(f"report: {write_mo_report(args.dir)}")
+        print(f"report: {write_mo_report(args.dir, figures=not args.no_figures)}")
         return 0
 
-    print(f"report: {write_report(args.dir)}")
+    print(f"report: {write_report(args.dir, figures=not args.no_figures)}")
     if args.ioh:
         from .ioh_export import export
 
@@ -195,6 +195,8 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=_positive, default=None, metavar="N", help="seeds per (problem, optimiser)")
     p.add_argument("--budget", type=_positive, default=None, metavar="N", help="evaluations per run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true",
+                   help="report tables only, no PNG figures (drawing is most of a small sweep's report time)")
     p.set_defaults(func=cmd_bench)
 
     p = subparsers.add_parser("front", help="compute a reference Pareto front of two objectives (JSON)")
@@ -208,6 +210,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("report", help="write report.md and figures for a qcar bench output folder")
     p.add_argument("dir", help="output folder of qcar bench")
     p.add_argument("--ioh", default=None, metavar="OUT", help="also export the runs for IOHanalyzer into OUT")
+    p.add_argument("--no-figures", action="store_true", help="tables only, no PNG figures")
     p.set_defaults(func=cmd_report)
 
 

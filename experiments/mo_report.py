@@ -97,8 +97,9 @@ def _q(a):
     return np.percentile(a, [25, 50, 75])
 
 
-def write_mo_report(out_dir) -> pathlib.Path:
-    """Write ``report.md`` and one ``<front>.png`` per front for an MO output folder; return the report path."""
+def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
+    """Write ``report.md`` and one ``<front>.png`` per front for an MO output folder; return the report path
+    (``figures=False``: tables only, no PNG drawn or linked)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,10 +173,11 @@ def write_mo_report(out_dir) -> pathlib.Path:
         ax2.set_ylabel("HV ratio (median, IQR band)")
         ax2.set_title("hypervolume against evaluations")
         ax2.legend(fontsize=8)
-        fig.tight_layout()
-        atomic_savefig(fig, out / f"{fs.name}.png", dpi=110)
+        if figures:  # drawing (layout, savefig) is the cost; the plot calls above are cheap
+            fig.tight_layout()
+            atomic_savefig(fig, out / f"{fs.name}.png", dpi=110)
+            lines += ["", f"![{fs.name}]({fs.name}.png)", ""]
         plt.close(fig)
-        lines += ["", f"![{fs.name}]({fs.name}.png)", ""]
     path = out / "report.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path

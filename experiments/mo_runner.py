@@ -285,7 +285,7 @@ def cmd_bench_mo(args, text: str, data: dict) -> int:
     t0 = time.perf_counter()
     out, rows, ran = run_mo_sweep(config, jobs=jobs, config_text=text, progress=not args.no_progress)
     failed = sum(1 for r in rows if r.get("error"))
-    report = write_mo_report(out)
+    report = write_mo_report(out, figures=not args.no_figures)
     print(f"{len(rows)} runs ({len(rows) - ran} already finished, {ran} run now) in {time.perf_counter() - t0:.1f} s; "
           f"{failed} failed")
     print(f"report:  {report}")

@@ -528,8 +528,11 @@ def _finish(fig, ax, ylabel: str, title: str, path: pathlib.Path) -> str:
     return path.name
 
 
-def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
-    """Write ``report.md`` and its PNGs into a sweep's output folder; returns the report's path."""
+def write_report(out_dir: str | pathlib.Path, *, figures: bool = True) -> pathlib.Path:
+    """Write ``report.md`` and its PNGs into a sweep's output folder; returns the report's path.
+
+    ``figures=False`` writes the tables only (no PNG is drawn or linked: drawing is most of a small report's
+    time); ``qcar bench/report --no-figures``."""
     out_dir = pathlib.Path(out_dir)
     config = read_saved_config(out_dir)
     load_references(out_dir)
@@ -568,12 +571,12 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
         if not runs:
             lines += ["No finished runs.", ""]
             continue
-        figs = _plot_problem(p, runs, config.budget, out_dir)
+        figs = _plot_problem(p, runs, config.budget, out_dir) if figures else []
         n_failed = sum(1 for r in failed if r["problem"] == p.name)
         if n_failed:
             lines += [f"**{n_failed} failed run(s) of this problem are not in the statistics below** (each method's "
                       "`runs` column counts its finished runs; see Failed runs).", ""]
-        lines += [" ".join(f"![{f}]({f})" for f in figs), "",
+        lines += [*([" ".join(f"![{f}]({f})" for f in figs), ""] if figs else []),
                   "### Fixed-budget gap: median [Q1, Q3]", "", fixed_budget_table(runs, config.budget), "",
                   "### ERT [evaluations] (successes/runs) to reach gap <= target", "", ert_table(runs), "",
                   *(["### Feasibility (fraction of evaluations with total violation 0)", "", feasibility_table(runs),
@@ -583,18 +586,19 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
                   ("### Rank-sum test: two-sided Mann-Whitney U p-values on the final gaps, Holm-adjusted over "
                    "all pairs in parentheses"), "", rank_sum_table(runs), ""]
     if any(all_runs.values()):
-        agg = _plot_aggregate(all_runs, [o.name for o in config.optimizers], config.budget, out_dir)
+        agg = _plot_aggregate(all_runs, [o.name for o in config.optimizers], config.budget, out_dir) if figures \
+            else None
         lines += ["## Aggregate over problems", "",
                   ("Mean rank: on each problem the methods are ranked by their median final gap (1 = best, ties "
                    "averaged); the mean is over the problems where a method has finished runs. The aggregated "
                    "ECDF averages the per-problem ECDFs, each problem weighted equally."), "",
-                  mean_rank_table(all_runs), "", f"![{agg}]({agg})", ""]
+                  mean_rank_table(all_runs), "", *([f"![{agg}]({agg})", ""] if agg else [])]
     if config.problems:
         lines += ["## Wall time per method", "", wall_table(all_runs, [o.name for o in config.optimizers]), ""]
     if config.amortised:
         from .amortised_report import amortised_section
 
-        lines += amortised_section(config, out_dir)
+        lines += amortised_section(config, out_dir, figures=figures)
     if failed:
         lines += ["## Failed runs", "",
                   _table(["problem", "optimizer", "seed", "error"],

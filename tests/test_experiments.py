@@ -234,7 +234,7 @@ def test_failing_optimiser_is_recorded_not_fatal(tmp_path, broken_method):
     out = tmp_path / "out"
     path = _write(tmp_path, TINY.replace('[[problems]]\nobjective = "HA"\n', "") + FAILING, out)
     status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1", "--seeds", "2",
-                        "--optimizers", "random,broken"])
+                        "--optimizers", "random,broken", "--no-figures"])
     assert status == 2  # two failed runs
     rows = _rows(out)
     assert [r["optimizer"] for r in rows] == ["random", "random", "broken", "broken"]
@@ -327,8 +327,9 @@ def test_fixed_budgets():
 def test_report_command_rewrites_report(tiny_sweep, capsys):
     _, out, _ = tiny_sweep
     (out / "report.md").unlink()
-    assert qcar_main(["report", str(out)]) == 0
-    assert (out / "report.md").is_file()
+    assert qcar_main(["report", str(out), "--no-figures"]) == 0  # the tables; the tiny sweep's test has figures
+    text = (out / "report.md").read_text()
+    assert "Fixed-budget" in text and ".png" not in text
     assert qcar_main(["report", str(out / "nowhere")]) == 64  # EX_USAGE
     assert "no config.json" in capsys.readouterr().err
 

@@ -90,11 +90,8 @@ def test_scales_improvements_and_errors(sweep, tmp_path):
         ioh_export.read_dat(bad)
 
 
-def test_report_command_exports(sweep, tmp_path, capsys, monkeypatch):
+def test_report_command_exports(sweep, tmp_path, capsys):
     _, out = sweep
-    from experiments import report
-
-    monkeypatch.setattr(report, "write_report", lambda d: out / "report.md")  # figures are tested elsewhere
-    assert qcar_main(["report", str(out), "--ioh", str(tmp_path / "cli")]) == 0
+    assert qcar_main(["report", str(out), "--ioh", str(tmp_path / "cli"), "--no-figures"]) == 0  # figures: elsewhere
     assert "8 runs in 4 meta files" in capsys.readouterr().out
     assert len(list((tmp_path / "cli").glob("*/IOHprofiler_f*.json"))) == 4

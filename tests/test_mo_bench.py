@@ -60,14 +60,16 @@ def test_mo_bench_runs_resumes_and_reports(mo_sweep, capsys):
     capsys.readouterr()
     # rerun: every run is reused
     stamp = (out / "runs/paper-HA-SD/random/seed-000.json").stat().st_mtime_ns
-    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress"]) == 0
+    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress", "--no-figures"]) == 0
     assert "4 already finished, 0 run now" in capsys.readouterr().out
     assert (out / "runs/paper-HA-SD/random/seed-000.json").stat().st_mtime_ns == stamp
     # a changed budget changes every run's definition: rerun, not reused
     assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress", "--budget", "30",
-                 "--optimizers", "random"]) == 0
+                 "--optimizers", "random", "--no-figures"]) == 0
     assert "0 already finished, 2 run now" in capsys.readouterr().out
-    assert main(["report", str(out)]) == 0
+    (out / "paper-HA-SD.png").unlink()
+    assert main(["report", str(out), "--no-figures"]) == 0
+    assert not (out / "paper-HA-SD.png").exists() and "paper-HA-SD.png" not in (out / "report.md").read_text()
 
 
 def test_mo_config_errors(tmp_path, capsys):
@@ -115,7 +117,7 @@ def test_mo_bench_in_a_process_pool_matches_in_process(mo_sweep, tmp_path):
     out = tmp_path / "mo2"
     cfg = tmp_path / "mo2.toml"
     cfg.write_text(CONFIG.format(out=out))
-    assert main(["bench", "--config", str(cfg), "--jobs", "2", "--no-progress"]) == 0
+    assert main(["bench", "--config", str(cfg), "--jobs", "2", "--no-progress", "--no-figures"]) == 0
     assert mo_sweep[2] == 0
     pool = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
     traces = {"1": mo_sweep[3], "2": pool}
@@ -143,7 +145,7 @@ def test_constrained_front_records_violation_and_scores_only_feasible_designs(tm
     out = tmp_path / "out"
     cfg = tmp_path / "mo.toml"
     cfg.write_text(RIDE.format(out=out))
-    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress"]) == 0
+    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress", "--no-figures"]) == 0
     ride = qcar_gym.make_problem("ride")
     g = ride.constraint_function()
     traces = [read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))]

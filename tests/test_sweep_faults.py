@@ -26,7 +26,7 @@ from qcar_gym.cli import main as qcar_main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 TINY = ["--optimizers", "random", "--objectives", "mixed", "--seeds", "2", "--budget", "20", "--no-progress",
-        "--jobs", "1"]
+        "--jobs", "1", "--no-figures"]  # figures are tested in test_experiments; here the faults
 
 
 def _bench(out: pathlib.Path, *extra: str) -> int:
@@ -127,7 +127,7 @@ def test_report_that_cannot_be_written_names_the_path(tiny, capsys, monkeypatch)
         raise PermissionError(13, "Permission denied", str(path))
 
     monkeypatch.setattr(report, "atomic_write_text", denied)
-    assert qcar_main(["report", str(tiny)]) == exitcodes.EXIT_IOERR
+    assert qcar_main(["report", str(tiny), "--no-figures"]) == exitcodes.EXIT_IOERR
     assert str(tiny / "report.md") in capsys.readouterr().err
 
 
