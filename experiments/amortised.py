@@ -9,9 +9,9 @@ For an :class:`~experiments.config.AmortisedSpec` the track
 2. solves each test condition's reference optimum ``f*(c)`` (:func:`qcar_gym.reference_for`: global,
    deterministic, best FEASIBLE value);
 3. scores a design ``x`` at condition ``c`` by the contextual env's penalised objective ``s(x, c) = f(x, c) +
-   P v(x, c)`` (``v`` the total constraint violation; ``P`` the spec's ``penalty``, default the largest
-   :meth:`qcar_gym.ride.RideProblem.default_penalty` over the test conditions, an exact penalty on the solver's
-   grid), so that ``regret = s(x, c) - f*(c) >= 0`` up to the solver's accuracy;
+   P v(x, c)`` (``v`` the total constraint violation; ``P`` the spec's ``penalty``, default the project's one
+   exact-penalty rule pooled over the test conditions, :func:`qcar_gym.penalty.penalty_over_conditions`: exact on
+   its grid at every test condition), so that ``regret = s(x, c) - f*(c) >= 0`` up to the solver's accuracy;
 4. runs each method for each seed index and records the test-set regrets against the TOTAL evaluations the method
    used to produce its designs (a curve):
 
@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from qcar_gym.fileio import atomic_write_text
+from qcar_gym.penalty import penalty_over_conditions, penalty_rule
 
 from .config import AmortisedSpec, ExperimentConfig
 from .runner import run_seed
@@ -101,7 +102,7 @@ class HeldOutSet:
         elif spec.penalty is not None:
             self.penalty = float(spec.penalty)
         else:
-            self.penalty = max(self.base.with_conditions(**c).default_penalty(self.objective) for c in conds)
+            self.penalty = penalty_over_conditions(self.base, self.objective, conds, optima)
 
     def __len__(self) -> int:
         return len(self.conditions)
@@ -324,8 +325,11 @@ def _ContextVecEnv(task, num_envs: int, seed: int):
 
 # The track -------------------------------------------------------------------------------------------------------
 def method_definition(spec: AmortisedSpec, method: str, index: int, master_seed: int) -> dict:
-    return {"track": spec.to_dict(), "method": method, "seed_index": index, "master_seed": master_seed,
-            "seed": run_seed(master_seed, _key(spec), method, index)}
+    d = {"track": spec.to_dict(), "method": method, "seed_index": index, "master_seed": master_seed,
+         "seed": run_seed(master_seed, _key(spec), method, index)}
+    if spec.penalty is None:  # the default penalty's rule scores the records: another rule, another result
+        d["penalty_rule"] = penalty_rule()
+    return d
 
 
 def _fingerprint(definition: dict) -> str:

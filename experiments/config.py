@@ -19,6 +19,12 @@ output folder::
     # [problems.overrides]     any Params field, e.g. m = 80.0
 
     [[problems]]
+    problem = "robust"   # one seat for a driver-mass distribution (qcar_gym.robust)
+    objective = "AW_seat"  # a base metric (read with statistic) or explicit: AW_seat_mean, AW_seat_worst, ...
+    statistic = "mean"   # or "worst"; optional: base = "ride" (default) or "paper", the base's scenario keys
+    distribution = "uniform"   # or "normal", or a table {kind, lo, hi, mean, sd, nodes, worst_points}
+
+    [[problems]]
     problem = "ride"     # the constrained random-road problem (default problem: "paper")
     objective = "AW_seat"  # or AW_head, HA_rms, SMA_rms, SD_rms, TD_rms, DTL
     road_class = "C"     # optional scenario keywords: road_class (ISO 8608 A-H), speed [m/s], s_max [m]
@@ -59,12 +65,22 @@ _PROBLEM_KEYS = ("name", "objective", "road", "road_kwargs", "overrides", "prese
 _PAPER_KEYS = ("road", "road_kwargs", "preset")
 
 
-def _scenario_keys(problem: str) -> tuple[str, ...]:
-    """Scenario keywords a ``[[problems]]`` table of a registered problem may give beside ``overrides``."""
+#: Keys of a robust ``[[problems]]`` table besides its base problem's scenario keys.
+_ROBUST_KEYS = ("base", "statistic", "distribution")
+#: Base problems the robust problem takes in a config (those with a driver-mass condition).
+_ROBUST_BASES = ("ride", "paper")
+
+
+def _scenario_keys(problem: str, table: dict | None = None) -> tuple[str, ...]:
+    """Scenario keywords a ``[[problems]]`` table of a registered problem may give beside ``overrides`` (for
+    the robust problem: ``base, statistic, distribution`` and its base problem's own, ride by default)."""
     if problem == "ride":
         from qcar_gym.ride import SCENARIO_FIELDS
 
         return SCENARIO_FIELDS
+    if problem == "robust":
+        base = (table or {}).get("base", "ride")
+        return (*_ROBUST_KEYS, *(_scenario_keys(base) if base == "ride" else _PAPER_KEYS if base == "paper" else ()))
     return ()
 
 
@@ -196,10 +212,13 @@ class ProblemSpec:
     preset : str
         Parameter preset of the paper problem (``"paper"``).
     problem : str
-        Registered problem name (:func:`qcar_gym.problem_names`): ``"paper"`` (default) or ``"ride"``.
+        Registered problem name (:func:`qcar_gym.problem_names`): ``"paper"`` (default), ``"ride"`` or
+        ``"robust"``.
     scenario : Table
         The ride problem's scenario keywords ``road_class``, ``speed``, ``s_max`` (those given; the rest take
-        the problem's defaults). Empty for the paper problem.
+        the problem's defaults); the robust problem's ``base``, ``statistic``, ``distribution`` (a name or a
+        table of :class:`qcar_gym.robust.MassDistribution` fields) and its base's scenario keywords. Empty for
+        the paper problem. The robust problem's ``objective`` is stored explicit (``AW_seat_mean``).
     """
 
     name: str
@@ -218,18 +237,35 @@ class ProblemSpec:
         if self.problem == "paper":
             return qcar_gym.make_problem("paper", preset=self.preset, road=self.road,
                                          road_kwargs=_thaw(self.road_kwargs) or None, **_thaw(self.overrides))
-        return qcar_gym.make_problem(self.problem, **(_thaw(self.scenario) or {}), **(_thaw(self.overrides) or {}))
+        kw = _thaw(self.scenario) or {}
+        if self.problem == "robust" and isinstance(kw.get("distribution"), dict):
+            from qcar_gym.robust import MassDistribution
+
+            kw["distribution"] = MassDistribution(**kw["distribution"])
+        return qcar_gym.make_problem(self.problem, **kw, **(_thaw(self.overrides) or {}))
 
     @property
     def constrained(self) -> bool:
-        """Whether the problem has constraints besides the box (the ride problem)."""
-        return self.problem != "paper"
+        """Whether the problem has constraints besides the box (ride; robust on the ride base)."""
+        return self.problem != "paper" and bool(self.make().constraint_names)
 
     def describe(self) -> str:
         """A short human description: objective and scenario (report headings)."""
         if self.problem == "paper":
             return f"objective {self.objective}, road {self.road}"
         prob = self.make()
+        if self.problem == "robust":
+            d = prob.distribution
+            dist = (f"uniform on [{d.lo:g}, {d.hi:g}] kg" if d.kind == "uniform"
+                    else f"normal, mean {d.mean:g} kg, sd {d.sd:g} kg")
+            base = prob.base
+            sc = getattr(base, "scenario", None)
+            where = (f"ISO 8608 class {sc.road_class} at {sc.speed:g} m/s, s_max {sc.s_max:g} m" if sc is not None
+                     else f"road {self.road}")
+            cons = (f"; constraints {', '.join(prob.constraint_names)} <= 0 for every driver"
+                    if prob.constraint_names else "")
+            return (f"robust problem: objective {self.objective} over driver masses {dist} ({d.nodes} quadrature "
+                    f"nodes, {d.worst_points}-mass worst-case grid), base {base.problem_name}: {where}{cons}")
         sc = prob.scenario
         return (f"{self.problem} problem: objective {self.objective}, ISO 8608 class {sc.road_class} at "
                 f"{sc.speed:g} m/s, s_max {sc.s_max:g} m; constraints {', '.join(prob.constraint_names)} <= 0")
@@ -529,12 +565,14 @@ def _problem(i: int, table: Any) -> ProblemSpec:
 
 
 def _other_problem(where: str, problem: str, table: dict) -> ProblemSpec:
-    """A ``[[problems]]`` table of a registered problem other than the paper's (the ride problem): scenario
+    """A ``[[problems]]`` table of a registered problem other than the paper's (ride, robust): scenario
     keywords at the table's top level, ``Params`` overrides in ``overrides``, the objective one of the problem's
-    own ``objective_names``."""
-    scenario_keys = _scenario_keys(problem)
+    own ``objective_names`` (stored explicit for the robust problem: ``AW_seat`` -> ``AW_seat_mean``)."""
+    if problem == "robust":
+        _check_robust_keys(where, table)
+    scenario_keys = _scenario_keys(problem, table)
     allowed = ("name", "objective", "problem", "overrides", *scenario_keys)
-    paper_only = sorted(set(table) & set(_PAPER_KEYS))
+    paper_only = sorted((set(table) & set(_PAPER_KEYS)) - set(scenario_keys))
     if paper_only:
         raise ValueError(f"{where}: key(s) {paper_only} belong to the paper problem, not to problem {problem!r}; "
                          f"allowed: {list(allowed)}")
@@ -549,14 +587,21 @@ def _other_problem(where: str, problem: str, table: dict) -> ProblemSpec:
 
     if isinstance(table.get("overrides"), dict):
         _check_field_types(f"{where}.overrides", table["overrides"], Params)
-    if problem == "ride":
-        from qcar_gym.ride import RideScenario
+    if problem == "ride" or (problem == "robust" and table.get("base", "ride") == "ride"):
+        from qcar_gym.ride import SCENARIO_FIELDS, RideScenario
 
-        _check_field_types(where, {k: table[k] for k in scenario_keys if k in table}, RideScenario)
+        _check_field_types(where, {k: table[k] for k in SCENARIO_FIELDS if k in table}, RideScenario)
+    road = "iso8608"
+    if problem == "robust" and table.get("base") == "paper":
+        road = table.get("road", "step")
+        if not isinstance(road, str):
+            raise ValueError(f"{where}.road must be a road name string, got {road!r}")
+        if "road_kwargs" in table and not isinstance(table["road_kwargs"], dict):
+            raise ValueError(f"{where}.road_kwargs must be a table, got {table['road_kwargs']!r}")
     spec = ProblemSpec(
         name=_label(f"{where}.name", table.get("name", objective)),
         objective=objective,
-        road="iso8608",
+        road=road,
         overrides=_mapping(f"{where}.overrides", table.get("overrides", {})),
         problem=problem,
         scenario=_freeze(where, {k: table[k] for k in scenario_keys if k in table}),
@@ -568,7 +613,32 @@ def _other_problem(where: str, problem: str, table: dict) -> ProblemSpec:
     if objective not in prob.objective_names:
         raise ValueError(f"{where}.objective {objective!r} is not an objective of problem {problem!r}; "
                          f"available: {list(prob.objective_names)}")
+    if problem == "robust":  # explicit: the statistic is part of the objective's name (AW_seat -> AW_seat_mean)
+        explicit = prob.canonical_objective(objective)
+        spec = dataclasses.replace(spec, objective=explicit,
+                                   name=_label(f"{where}.name", table.get("name", explicit)))
     return spec
+
+
+def _check_robust_keys(where: str, table: dict) -> None:
+    """Types of a robust table's own keys: ``base`` one of :data:`_ROBUST_BASES`, ``statistic`` a string,
+    ``distribution`` a name or a table of :class:`qcar_gym.robust.MassDistribution` fields."""
+    from qcar_gym.robust import MassDistribution
+
+    base = table.get("base", "ride")
+    if base not in _ROBUST_BASES:
+        raise ValueError(f"{where}.base must be one of {list(_ROBUST_BASES)} (a problem with a driver-mass "
+                         f"condition), got {base!r}")
+    if "statistic" in table and not isinstance(table["statistic"], str):
+        raise ValueError(f"{where}.statistic must be 'mean' or 'worst', got {table['statistic']!r}")
+    fields = tuple(f.name for f in dataclasses.fields(MassDistribution))
+    dist = table.get("distribution", "uniform")
+    if isinstance(dist, dict):
+        _check_keys(f"{where}.distribution", dist, fields)
+        _check_field_types(f"{where}.distribution", dist, MassDistribution)
+    elif not isinstance(dist, str):
+        raise ValueError(f"{where}.distribution must be 'uniform', 'normal' or a table of the fields {list(fields)}, "
+                         f"got {dist!r}")
 
 
 def _optimizer(i: int, table: Any, available: tuple[str, ...] | None) -> OptimizerSpec:

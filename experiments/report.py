@@ -435,7 +435,7 @@ def ride_table(config: ExperimentConfig, all_runs: dict[str, dict[str, MethodRun
     """Constrained (ride) problems: the classic designs, each method's best feasible design and the constrained
     reference, with every stationary metric, the constraint values (``<= 0`` feasible) and the ISO 2631-1
     comfort label of ``AW_seat``."""
-    rides = [p for p in config.problems if p.constrained]
+    rides = [p for p in config.problems if p.problem == "ride"]
     if not rides:
         raise ValueError("ride_table needs a constrained (ride) problem in the config; this one has none")
     rows, header = [], None
@@ -454,6 +454,41 @@ def ride_table(config: ExperimentConfig, all_runs: dict[str, dict[str, MethodRun
                 rows.append([p.name, f"{name}: no feasible design in {mr.n} runs"] + [""] * (len(header) - 2))
         rows.append(_ride_row(p.name, "constrained reference", prob, prob.reference(p.objective).x))
     return _table(header, rows)
+
+
+def _robust_row(label: str, source: str, prob, x: np.ndarray, base_metric: str) -> list[str]:
+    x = np.asarray(x, dtype=float)
+    m, g = prob.evaluate(x), prob.constraints(x)
+    return ([label, source] + [f"{v:.6g}" for v in x]
+            + [f"{float(m[f'{base_metric}_{s}'][0]):.4g}" for s in ("mean", "worst")]
+            + [f"{float(g[k][0]):+.3g}" for k in prob.constraint_names])
+
+
+def robust_table(config: ExperimentConfig, all_runs: dict[str, dict[str, MethodRuns]]) -> str:
+    """Robust problems (one seat for a driver-mass distribution): per problem the classic designs, each method's
+    best (feasible) design and the reference, with the mean and the worst case over the masses of the
+    objective's base metric and each constraint's max over the masses (``<= 0``: feasible for every driver)."""
+    robust = [p for p in config.problems if p.problem == "robust"]
+    if not robust:
+        raise ValueError("robust_table needs a robust problem in the config; this one has none")
+    blocks = []
+    for p in robust:
+        prob = p.make()
+        metric = p.objective.rsplit("_", 1)[0]  # the explicit objective: <metric>_mean or <metric>_worst
+        unit = prob.units.get(p.objective, "")
+        header = (["problem", "design from", "k_c [N/m]", "c_c [N s/m]", "k_s [N/m]", "c_s [N s/m]",
+                   f"{metric} mean [{unit}]", f"{metric} worst [{unit}]"]
+                  + [f"max {k} [{prob.units.get(k, '')}]" for k in prob.constraint_names])
+        rows = [_robust_row(p.name, "classic lower", prob, prob.classic["lower"], metric),
+                _robust_row(p.name, "classic upper", prob, prob.classic["upper"], metric)]
+        for name, mr in all_runs[p.name].items():
+            if mr.feasible.any():
+                rows.append(_robust_row(p.name, f"{name} best of {mr.n}", prob, mr.best_x[_best_run(mr)], metric))
+            else:
+                rows.append([p.name, f"{name}: no feasible design in {mr.n} runs"] + [""] * (len(header) - 2))
+        rows.append(_robust_row(p.name, "reference", prob, prob.reference(p.objective).x, metric))
+        blocks.append(_table(header, rows))
+    return "\n\n".join(blocks)
 
 
 # Figures ----------------------------------------------------------------------------------------------------------
@@ -557,7 +592,12 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
     if any(p.problem == "paper" for p in config.problems):
         lines += ["## Table 1 (paper): classic designs, GA best designs and reference optima", "",
                   table1(config, all_runs), ""]
-    if any(p.constrained for p in config.problems):
+    if any(p.problem == "robust" for p in config.problems):
+        lines += ["## Robust problems: classic designs, best designs and references over the driver population", "",
+                  ("Each design's objective metric as its mean and its worst case over the mass distribution; each "
+                   "constraint as its max over the masses (<= 0: feasible for every driver)."), "",
+                  robust_table(config, all_runs), ""]
+    if any(p.problem == "ride" for p in config.problems):
         lines += ["## Ride problems: classic designs, best feasible designs and constrained references", "",
                   ("Stationary response on the ISO 8608 road of each problem's scenario; constraint values <= 0 are "
                    "feasible; comfort: every ISO 2631-1 Annex C label of AW_seat that applies."), "",
@@ -609,4 +649,4 @@ def write_report(out_dir: str | pathlib.Path) -> pathlib.Path:
 __all__ = ["BOOTSTRAP_B", "BOOTSTRAP_LEVEL", "BOOTSTRAP_SEED", "ECDF_TARGETS", "ERT_TARGETS", "FIXED_BUDGETS",
            "MethodRuns", "aggregated_ecdf", "bootstrap_median_ci", "budgets_for", "ecdf", "ert", "feasibility_table",
            "first_hits", "fixed_budget_table", "holm", "load_runs", "mean_ranks", "percentiles", "rank_sum",
-           "ride_table", "table1", "write_report"]
+           "ride_table", "robust_table", "table1", "write_report"]

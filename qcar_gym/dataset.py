@@ -6,12 +6,16 @@ space (:mod:`qcar_gym.conditions`), and writes in ``DIR``:
 
 * ``dataset.csv`` (always) and ``dataset.parquet`` (with pyarrow, the ``data`` extra): one row per condition --
   the conditions, ``feasible`` (whether the condition has a feasible design), the reference design
-  ``k_c, c_c, k_s, c_s``, ``objective`` (its value), every metric and constraint value at it, the solver's
-  ``nfev`` and the problem ``fingerprint``; on the paper problem with ``J_mixed`` also the ideal point
+  ``k_c, c_c, k_s, c_s``, ``objective`` (its value), every metric and constraint value at it, on a constrained
+  problem the condition's share of the exact-penalty rule (:mod:`qcar_gym.penalty`: ``penalty_bound`` = ``r``,
+  NaN where infeasible, and ``penalty_f_min, penalty_f_max, penalty_v_max`` over the rule's 7^4 grid), the
+  solver's ``nfev`` and the problem ``fingerprint``; on the paper problem with ``J_mixed`` also the ideal point
   ``ideal_HA, ideal_CF, ideal_SD, ideal_TD`` it was normalised by. Infeasible conditions have empty (NaN) design,
   objective and metric cells.
 * ``card.json``: problem and its keywords, objective, package version, sampling (method, n/seed or levels),
-  solver (name, version, accuracy), columns with units, counts and times.
+  solver (name, version, accuracy), columns with units, counts and times; on a constrained problem
+  ``penalty`` (the rule pooled over every row: the contextual env's default weight, :func:`dataset_penalty`),
+  ``penalty_rule`` and ``penalty_bound_max`` (the largest ``r``).
 
 Rows are appended to ``rows.jsonl`` as they finish, so an interrupted build keeps them: the same call resumes
 (a folder holding another dataset's rows is refused).
@@ -38,7 +42,7 @@ import numpy as np
 from .conditions import ConditionSpace, condition_space
 from .fileio import atomic_write_bytes, atomic_write_text
 from .metrics import MIXED_TERMS
-from .reference import unit_grid, unit_to_box
+from .penalty import PENALTY_GRID, PenaltyTerms, penalty_over_conditions, penalty_rule, penalty_terms, pool
 
 #: Accuracy the reference solver guarantees (and its tests check) for each row's optimum.
 SOLVER_ACCURACY = "global over the box, deterministic, objective within 1e-6 relative of the true minimum"
@@ -123,28 +127,15 @@ def solve_row(problem: str, objective: str, condition: dict[str, Any], problem_k
     if key == "mixed":
         for k in MIXED_TERMS:
             row[f"ideal_{k}"] = float(prob.ideal[k])
-    if prob.constraint_names:
-        row["penalty_bound"] = nan if ref is None else penalty_bound(prob, key, ref.fun)
+    if prob.constraint_names:  # this condition's share of the exact-penalty rule (qcar_gym.penalty)
+        terms = penalty_terms(prob, key, None if ref is None else ref.fun)
+        row["penalty_bound"] = nan if ref is None else terms.r
+        row["penalty_f_min"], row["penalty_f_max"], row["penalty_v_max"] = terms.f_min, terms.f_max, terms.v_max
     row["nfev"] = 0 if ref is None else int(ref.nfev)
     row["fingerprint"] = prob.fingerprint()
     if ref is not None and metric in values and not math.isclose(values[metric], ref.fun, rel_tol=1e-9):
         raise RuntimeError(f"reference value {ref.fun!r} differs from the evaluation {values[metric]!r}")
     return row
-
-
-#: Points per axis of the box grid on which :func:`penalty_bound` is taken.
-PENALTY_GRID = 7
-
-
-def penalty_bound(prob, objective: str, best: float) -> float:
-    """``max (f* - f(x)) / v(x)`` over the infeasible designs ``x`` of a ``PENALTY_GRID**4`` grid of the box (0 if
-    none beats ``f*``): the least weight ``P`` of the total violation ``v`` for which no such design scores better
-    than the constrained optimum ``f*`` under ``f + P v`` (an exact-penalty bound, measured on a grid)."""
-    b = prob.bounds
-    X = unit_to_box(unit_grid(b.shape[0], PENALTY_GRID), b)
-    f, v = prob.objective(objective)(X), prob.violation(X)
-    bad = v > 0
-    return float(max(0.0, ((best - f[bad]) / v[bad]).max())) if bad.any() else 0.0
 
 
 def _version() -> str:
@@ -225,6 +216,12 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
                 on_row(i, row)
             bar.update(1)
     rows = [done[i] for i in range(n)]
+    if base.constraint_names:  # rows resumed from a build before the penalty rule was shared lack its terms
+        for i, row in enumerate(rows):
+            if "penalty_f_min" not in row:
+                prob = make_problem(problem, **problem_kwargs, **space.row(conds, i))
+                t = penalty_terms(prob, objective, float(row["objective"]) if row["feasible"] else None)
+                row.update(penalty_f_min=t.f_min, penalty_f_max=t.f_max, penalty_v_max=t.v_max)
     for i, row in enumerate(rows):  # a resumed row must be of this sampling's condition
         want = space.row(conds, i)
         if any(row[k] != want[k] for k in space.names):
@@ -244,7 +241,8 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
         "feasible_rows": int(sum(bool(r["feasible"]) for r in rows)),
         "nfev_total": int(sum(int(r["nfev"]) for r in rows)),
         **({"penalty_bound_max": max((float(r["penalty_bound"]) for r in rows if r["feasible"]), default=0.0),
-            "penalty_grid": PENALTY_GRID} if base.constraint_names else {}),
+            "penalty_grid": PENALTY_GRID, "penalty_rule": penalty_rule(),
+            "penalty": pool(_row_terms(r) for r in rows).weight} if base.constraint_names else {}),
         "time_this_call_s": {"wall": round(time.perf_counter() - t0, 3), "cpu": round(time.process_time() - c0, 3)},
         "rows_solved_this_call": len(todo),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -339,6 +337,41 @@ def _parse(card: dict, text: str) -> Dataset:
     return Dataset(card=card, columns=cols)
 
 
+def _row_terms(row) -> PenaltyTerms:
+    """A row's share of the exact-penalty rule (``r`` is 0 at an infeasible condition)."""
+    r = float(row["penalty_bound"])
+    return PenaltyTerms(r=0.0 if math.isnan(r) else r, f_min=float(row["penalty_f_min"]),
+                        f_max=float(row["penalty_f_max"]), v_max=float(row["penalty_v_max"]))
+
+
+_PENALTY_MEMO: dict[tuple, float] = {}
+
+
+def dataset_penalty(data: Dataset) -> float:
+    """The exact-penalty rule (:mod:`qcar_gym.penalty`) pooled over EVERY condition of a constrained problem's
+    dataset, for the dataset's objective: the default weight of a contextual env drawing from those conditions.
+
+    A card written under the current rule holds it (``card["penalty"]``, ``card["penalty_rule"]``). An older card
+    (before the rule was shared: it lacks them, or names another rule) is not wrong, only incomplete: the rule is
+    computed now from its rows (their ``objective`` column as ``f*``, the grid evaluated at each condition;
+    about 8 s CPU for the shipped 150-condition ride grid) and memoised in this process."""
+    card = data.card
+    if card.get("penalty_rule") == penalty_rule() and "penalty" in card:
+        return float(card["penalty"])
+    from .problems import make_problem
+
+    names = [c["name"] for c in card["conditions"]]
+    key = (card["problem"], card["objective"], json.dumps(card.get("problem_kwargs", {}), sort_keys=True),
+           tuple(data.columns["fingerprint"]))
+    if key not in _PENALTY_MEMO:
+        base = make_problem(card["problem"], **card.get("problem_kwargs", {}))
+        conditions = [{k: data.columns[k][i].item() for k in names} for i in range(len(data))]
+        optima = [float(data.columns["objective"][i]) if data.columns["feasible"][i] else None
+                  for i in range(len(data))]
+        _PENALTY_MEMO[key] = penalty_over_conditions(base, card["objective"], conditions, optima)
+    return _PENALTY_MEMO[key]
+
+
 _SHIPPED_CACHE: dict[str, Dataset] = {}
 
 
@@ -357,5 +390,5 @@ def shipped_dataset(problem: str) -> Dataset | None:
     return _SHIPPED_CACHE[problem]
 
 
-__all__ = ["Dataset", "SHIPPED", "SOLVER_ACCURACY", "Sampling", "build_dataset", "default_objective", "read_dataset",
-           "shipped_dataset", "solve_row"]
+__all__ = ["Dataset", "SHIPPED", "SOLVER_ACCURACY", "Sampling", "build_dataset", "dataset_penalty", "default_objective",
+           "read_dataset", "shipped_dataset", "solve_row"]

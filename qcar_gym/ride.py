@@ -31,7 +31,8 @@ from .iso2631 import comfort_labels
 from .model import as_designs
 from .params import DESIGN_NAMES, PARAM_FIELDS, Params, ParamsDesignBox, make_params
 from .problem import known_reference, remember_reference
-from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum, unit_grid, unit_to_box
+from .penalty import exact_penalty
+from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
 from .roads import ISO8608_GD0, ISO8608Road
 from .stationary import N0, STATIONARY_METRICS, UNITS, road_velocity_density, stationary_metrics
 from .weighted import WeightedResponse, weighted_response
@@ -78,10 +79,6 @@ class RideScenario:
 
 
 SCENARIO_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(RideScenario))
-
-# Default env penalties, by problem fingerprint and objective.
-_PENALTY: dict[str, dict[str, float]] = {}
-
 
 class RideProblem(ParamsDesignBox):
     """Seat-and-suspension design on a random road: stationary ISO 2631-1 comfort under two constraints.
@@ -232,33 +229,13 @@ class RideProblem(ParamsDesignBox):
         return constrained_metric_minimum(self._all, self._key(name), self.constraint_names, self.bounds, **kwargs)
 
     def default_penalty(self, name: str = "AW_seat") -> float:
-        """The env's default weight ``P`` of the total violation in ``f + P v`` for objective ``name``.
-
-        ``P = 10 max(r, s)`` over the reference solver's ``11^4`` grid of the box, with ``r`` the largest
-        ``(f* - f(x)) / v(x)`` over its infeasible designs (``f*`` the best feasible value, :meth:`reference`) and
-        ``s = (max f - min f) / max v``. With ``P > r`` no infeasible grid design scores better than the
-        constrained optimum: ``f + P v`` is an exact penalty there, its minimum the constrained one (a linear
-        penalty cannot make every infeasible design worse than every feasible one: near the boundary the
-        violation tends to 0); the factor 10 covers designs between grid points (``r`` is bounded by the
-        constraints' Lagrange multipliers near the optimum). ``s`` keeps the largest violations at least ten
-        objective ranges' worth of penalty when no constraint is active (and is all there is when no grid design
-        is feasible). Units: objective per unit violation.
-        Memoised per problem and objective.
-        """
-        key = self._key(name)
-        memo = _PENALTY.setdefault(self.fingerprint(), {})
-        if key not in memo:
-            try:
-                best = self.reference(key).fun
-            except ValueError:  # no feasible design at all: only the spread term applies
-                best = None
-            X = unit_to_box(unit_grid(4, 11), self.bounds)
-            f, v = self.objective(key)(X), self.violation(X)
-            bad = v > 0
-            r = float(((best - f[bad]) / v[bad]).max()) if bad.any() and best is not None else 0.0
-            s = float((f.max() - f.min()) / v.max()) if bad.any() else float(f.max() - f.min())
-            memo[key] = 10.0 * max(r, s)
-        return memo[key]
+        """The env's default weight ``P`` of the total violation in ``f + P v`` for objective ``name``: the
+        project's one exact-penalty rule (:func:`qcar_gym.penalty.exact_penalty`) at this problem's condition,
+        ``P = 10 max(r, s)`` over a 7^4 grid of the box with ``r`` the largest ``(f* - f(x)) / v(x)`` over its
+        infeasible designs (``f*`` the best feasible value, :meth:`reference`) and ``s = (max f - min f) / max v``.
+        With ``P > r`` no infeasible grid design scores better than the constrained optimum; see
+        :mod:`qcar_gym.penalty`. Units: objective per unit violation. Memoised per problem and objective."""
+        return exact_penalty(self, self._key(name))
 
     def fingerprint(self) -> str:
         """Hash of parameters, scenario and solver version (the memo key)."""

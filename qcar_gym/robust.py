@@ -41,7 +41,8 @@ import numpy as np
 
 from .conditions import MASS_RANGE, condition_space
 from .model import as_designs
-from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum, memoised_reference
+from .penalty import exact_penalty
+from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
 
 #: Relative accuracy of the default Gauss-Legendre mean (8 nodes) of every ride metric (tested).
 QUADRATURE_RTOL = 1e-9
@@ -110,6 +111,11 @@ class MassDistribution:
                                  f"smaller sd, fewer nodes or another mean")
 
     @property
+    def expected_mass(self) -> float:
+        """The distribution's mean driver mass [kg] (``(lo + hi) / 2`` uniform, ``mean`` normal)."""
+        return 0.5 * (self.lo + self.hi) if self.kind == "uniform" else self.mean
+
+    @property
     def support(self) -> tuple[float, float]:
         """Masses the worst case and the constraints range over [kg]."""
         if self.kind == "uniform":
@@ -132,9 +138,6 @@ class MassDistribution:
         d = {"kind": self.kind, "nodes": self.nodes, "worst_points": self.worst_points}
         d.update({"lo": self.lo, "hi": self.hi} if self.kind == "uniform" else {"mean": self.mean, "sd": self.sd})
         return d
-
-
-_SOLVED: dict[str, dict[str, ReferenceResult]] = {}
 
 
 class RobustProblem:
@@ -256,6 +259,11 @@ class RobustProblem:
         X = as_designs(X, self.params)
         return np.zeros(X.shape[0]) if g is None else np.maximum(g(X), 0.0).sum(axis=1)
 
+    def canonical_objective(self, name: str) -> str:
+        """The explicit name of objective ``name``: a base metric gets this problem's statistic (``"AW_seat"`` ->
+        ``"AW_seat_mean"``), an explicit one is returned as is; ``ValueError`` for an unknown name."""
+        return self._key(name)
+
     def _key(self, name: str) -> str:
         if name not in self.objective_names:
             raise ValueError(f"unknown objective {name!r} for the robust problem; available: {list(self.objective_names)}")
@@ -283,9 +291,28 @@ class RobustProblem:
     # Reference -------------------------------------------------------------------------------------
     def reference(self, name: str | None = None) -> ReferenceResult:
         """Best (feasible for every driver) design of an objective by the project's deterministic constrained
-        reference solver (:func:`qcar_gym.reference.constrained_reference_minimum`); memoised per fingerprint."""
-        key = self._key(self.default_objective if name is None else name)
-        return memoised_reference(_SOLVED, self, key)
+        reference solver (:func:`qcar_gym.reference.constrained_reference_minimum`); solved once per fingerprint
+        in this process, or taken from references imported with :func:`qcar_gym.problem.import_references` (as
+        ``qcar bench`` shares them with its workers), under the explicit (``AW_seat_mean``) or the short name."""
+        from .problem import known_reference, remember_reference
+
+        name = self.default_objective if name is None else name
+        key = self._key(name)
+        fp = self.fingerprint()
+        res = known_reference(fp, key)
+        if res is None:
+            res = known_reference(fp, name)
+        if res is None:
+            res = self.solve_reference(key)
+        return remember_reference(fp, key, res)
+
+    def default_penalty(self, name: str | None = None) -> float:
+        """The default weight ``P`` of the total violation in ``f + P v`` (the design env's reward) for objective
+        ``name`` (default: the problem's): the project's one exact-penalty rule, :func:`qcar_gym.penalty.
+        exact_penalty`, on this problem's robust objective and its max-over-masses constraints (``P = 10 max(r,
+        s)`` over a 7^4 grid of the box, ``f*`` from :meth:`reference`); ``0.0`` without constraints (base
+        ``"paper"``). Costs the reference solve and 2 401 robust evaluations; memoised."""
+        return exact_penalty(self, self._key(self.default_objective if name is None else name))
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """Run the reference solver now (ignoring the memo)."""

@@ -23,7 +23,8 @@ divided by the paper preset's value (or the road class's default), so the paper 
 
 The random phases of an ISO road (its seed) are not observed: every road of one class and speed looks alike.
 The ride problem (``problem="ride"``) reads as an ISO 8608 road of its scenario's class and speed; its working
-space ``s_max`` is not observed.
+space ``s_max`` is not observed. The robust problem (``problem="robust"``) reads as its base problem with the
+driver mass of ``m`` the mass distribution's mean (80 kg for the default uniform 50-110 kg: ``m/65`` = 1.23).
 """
 
 from __future__ import annotations
@@ -71,6 +72,9 @@ def _road_descriptor(road, h_default: float) -> list[float]:
 def context_observation(problem: Problem) -> np.ndarray:
     """The normalised context of ``problem`` as a float32 ``(12,)`` array (see the module table)."""
     paper = make_params("paper")
+    dist = getattr(problem, "distribution", None)
+    if dist is not None:  # the robust problem: its base problem's context at the population's mean driver mass
+        problem = problem.base.with_conditions(m=dist.expected_mass)
     p = problem.params
     ratios = [getattr(p, f) / getattr(paper, f) for f in _PARAM_FIELDS]
     road = getattr(problem, "road", None)

@@ -23,14 +23,10 @@ from typing import Any, Callable
 import numpy as np
 
 from ..conditions import ConditionSpace, condition_space, reference_for
-from ..dataset import shipped_dataset
+from ..dataset import dataset_penalty, shipped_dataset
 from ..problems import make_problem
 from .design_task import Outcome, info_row
 from .spaces import action_to_design
-
-#: Safety factor on the shipped dataset's exact-penalty bound (see :meth:`ContextTask.default_penalty`).
-PENALTY_FACTOR = 10.0
-
 
 class ContextTask:
     """Configuration and batched evaluation of the contextual design episode.
@@ -191,18 +187,23 @@ class ContextTask:
             raise
 
     def default_penalty(self) -> float:
-        """Default ride penalty: ``PENALTY_FACTOR`` (10) times the largest exact-penalty bound of the shipped
-        dataset (``card["penalty_bound_max"]``: over its feasible grid conditions, the largest
-        ``(f* - f(x)) / v(x)`` over the infeasible designs of a 7^4 grid of the box; see
-        :func:`qcar_gym.dataset.penalty_bound`). With a weight above that bound no infeasible grid design scores
-        better than the constrained optimum at any grid condition; the factor covers designs and conditions between
-        grid points. Needs the shipped dataset of this objective; otherwise pass ``penalty=``."""
+        """Default penalty on a constrained problem: the project's one exact-penalty rule
+        (:mod:`qcar_gym.penalty`: ``P = 10 max(r, s)`` over a 7^4 grid of the box) pooled over every condition of
+        the shipped dataset (:func:`qcar_gym.dataset.dataset_penalty`): ``r`` the largest ``(f*(c) - f(x, c)) /
+        v(x, c)`` over the infeasible grid designs at its feasible conditions, ``s`` the objective's range over
+        all its grid designs and conditions divided by their largest violation. With a weight above ``r`` no
+        infeasible grid design scores better than the constrained optimum at any grid condition; the factor
+        covers designs and conditions between grid points. Needs the shipped dataset of this objective and
+        problem keywords; otherwise pass ``penalty=``."""
         data = shipped_dataset(self.problem_name)
-        if data is None or data.card["objective"] != self.objective or "penalty_bound_max" not in data.card:
+        if data is None or data.card["objective"] != self.objective \
+                or data.card.get("problem_kwargs", {}) != self.problem_kwargs:
+            covers = None if data is None else (f"objective {data.card['objective']!r} with problem keywords "
+                                                f"{data.card.get('problem_kwargs', {})}")
             raise ValueError(f"no default penalty for objective {self.objective!r} of problem {self.problem_name!r} "
-                             f"(the shipped dataset covers {None if data is None else data.card['objective']!r}): "
+                             f"with problem keywords {self.problem_kwargs} (the shipped dataset covers {covers}): "
                              f"pass penalty=")
-        return PENALTY_FACTOR * float(data.card["penalty_bound_max"])
+        return dataset_penalty(data)
 
 
 def _shipped_row(problem: str, fingerprint: str):
@@ -235,4 +236,4 @@ def context_info_row(columns: dict, i: int) -> dict:
     return row
 
 
-__all__ = ["PENALTY_FACTOR", "ContextTask", "context_info_row"]
+__all__ = ["ContextTask", "context_info_row"]

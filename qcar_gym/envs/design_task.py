@@ -16,12 +16,13 @@ import numpy as np
 
 from ..metrics import METRICS, MIXED_TERMS, mixed_objective
 from ..problem import Problem, make_problem, objective_key
-from ..ride import RideProblem
 from .context import context_observation
 from .spaces import action_to_design
 
 #: Metrics reported in every step info (in this order), besides ``J_mixed``.
 INFO_METRICS: tuple[str, ...] = METRICS
+#: The problems the design env takes (``problem=``).
+PROBLEMS: tuple[str, ...] = ("paper", "ride", "robust")
 #: Road seeds are drawn uniformly from ``[0, ROAD_SEED_HIGH)``.
 ROAD_SEED_HIGH: int = 2**31 - 1
 
@@ -51,11 +52,16 @@ class DesignTask:
     objective : str, optional
         Paper problem: one of :data:`qcar_gym.OBJECTIVES` (``"J_mixed"`` is accepted for ``"mixed"``), default
         ``"mixed"``; reward = -objective. Ride problem: one of its metrics (``"AW_seat"``, the default, ...);
-        reward = -(objective + penalty * total violation).
+        robust problem: one of its objectives (a base metric, read with its ``statistic``, or an explicit
+        ``"AW_seat_mean"`` / ``"AW_seat_worst"``; default the robust problem's own, ``AW_seat`` with the
+        statistic); on both, reward = -(objective + penalty * total violation).
     problem : str
-        ``"paper"`` (default) or ``"ride"`` (the constrained random-road problem, :mod:`qcar_gym.ride`). The
-        arguments below marked *paper* apply to the paper problem only, those marked *ride* to the ride problem
-        only; giving one to the other problem raises ``ValueError``.
+        ``"paper"`` (default), ``"ride"`` (the constrained random-road problem, :mod:`qcar_gym.ride`) or
+        ``"robust"`` (a base problem's metrics over a driver-mass distribution, constraints for every driver,
+        :mod:`qcar_gym.robust`). The arguments below marked *paper* apply to the paper problem only, those marked
+        *constrained* to the ride and robust problems only; giving one to another problem raises ``ValueError``
+        (on the robust problem ``road``, ``road_kwargs`` and ``preset`` are passed to its base problem, which
+        takes them only when it is ``base="paper"``).
     road : str or Road
         *paper*: ``"step"``, ``"bump"``, ``"iso8608"`` or a road object (passed to :func:`qcar_gym.make_problem`).
     road_kwargs : dict, optional
@@ -70,11 +76,16 @@ class DesignTask:
     preset : str
         *paper*: parameter preset of :func:`qcar_gym.make_problem` (``"paper"``).
     penalty : float, optional
-        *ride*: weight of the total constraint violation ``sum_j max(g_j, 0)`` in the reward; default
-        :meth:`qcar_gym.ride.RideProblem.default_penalty` of the objective. Must be finite and >= 0.
+        *constrained*: weight of the total constraint violation ``sum_j max(g_j, 0)`` in the reward; default the
+        problem's ``default_penalty(objective)`` (:meth:`qcar_gym.ride.RideProblem.default_penalty`,
+        :meth:`qcar_gym.robust.RobustProblem.default_penalty`: both the one rule of :mod:`qcar_gym.penalty`).
+        Must be finite and >= 0. A robust problem without constraints (``base="paper"``) has weight 0 and takes
+        no ``penalty``.
     **overrides
-        Any preset override accepted by :func:`qcar_gym.make_problem` (``m, m_s, m_u, k_y, c_t, k_t, h, T, dt,
-        bounds, ...``); for the ride problem also its scenario ``road_class``, ``speed``, ``s_max``.
+        The problem's keywords: for the paper problem any preset override accepted by
+        :func:`qcar_gym.make_problem` (``m, m_s, m_u, k_y, c_t, k_t, h, T, dt, bounds, ...``); for the ride problem
+        also its scenario ``road_class``, ``speed``, ``s_max``; for the robust problem those of
+        ``make_problem("robust", ...)`` (``base``, ``statistic``, ``distribution`` and the base's keywords).
 
     Raises
     ------
@@ -85,8 +96,8 @@ class DesignTask:
     def __init__(self, objective: str | None = None, *, problem: str = "paper", road=None,
                  road_kwargs: dict | None = None, mixed_info: bool | None = None, preset: str | None = None,
                  penalty: float | None = None, **overrides):
-        if problem not in ("paper", "ride"):
-            raise ValueError(f"problem must be 'paper' or 'ride', got {problem!r}")
+        if problem not in PROBLEMS:
+            raise ValueError(f"problem must be {' or '.join(map(repr, PROBLEMS))}, got {problem!r}")
         self.problem_name = problem
         if problem == "ride":
             given = {k: v for k, v in (("road", road), ("road_kwargs", road_kwargs), ("mixed_info", mixed_info),
@@ -94,11 +105,19 @@ class DesignTask:
             if given:
                 raise ValueError(f"{sorted(given)} apply to the paper problem only, not to problem='ride' (its road is "
                                  f"set by road_class= and speed=)")
-            self._init_ride(objective, penalty, overrides)
+            self._init_constrained(objective, penalty, overrides)
+            return
+        if problem == "robust":
+            if mixed_info is not None:
+                raise ValueError(f"mixed_info applies to the paper problem only, not to problem='robust' (J_mixed "
+                                 f"needs each driver mass's ideal point), got mixed_info={mixed_info!r}")
+            base_kw = {k: v for k, v in (("road", road), ("road_kwargs", road_kwargs), ("preset", preset))
+                       if v is not None}  # the base problem's keywords (base="paper" takes them)
+            self._init_constrained(objective, penalty, {**overrides, **base_kw})
             return
         if penalty is not None:
-            raise ValueError(f"penalty applies to problem='ride' only (the paper problem has no constraints), "
-                             f"got penalty={penalty!r}")
+            raise ValueError(f"penalty applies to problem='ride' only, or to problem='robust' (the paper problem has "
+                             f"no constraints), got penalty={penalty!r}")
         objective = "mixed" if objective is None else objective
         road = "step" if road is None else road
         mixed_info = True if mixed_info is None else mixed_info
@@ -124,27 +143,43 @@ class DesignTask:
         self.observation = context_observation(self._fixed)
         self.bounds = self._fixed.bounds
 
-    def _init_ride(self, objective, penalty, overrides) -> None:
+    def _init_constrained(self, objective, penalty, overrides) -> None:
+        """The ride or robust problem: one fixed problem, reward -(f + penalty * violation)."""
         self.overrides = dict(overrides)
-        self._fixed = make_problem("ride", **self.overrides)
-        self.objective = self.metric = self._fixed._key("AW_seat" if objective is None else objective)
+        if self.problem_name == "robust":
+            # the env's objective is the robust problem's own (its default, fingerprint and reference)
+            self._fixed = make_problem("robust", **({} if objective is None else {"objective": objective}),
+                                       **self.overrides)
+            self.objective = self.metric = self._fixed._key(self._fixed.default_objective)
+        else:
+            self._fixed = make_problem(self.problem_name, **self.overrides)
+            self.objective = self.metric = self._fixed._key("AW_seat" if objective is None else objective)
+        constrained = bool(self._fixed.constraint_names)
         if penalty is None:
-            penalty = self._fixed.default_penalty(self.objective)
+            penalty = self._fixed.default_penalty(self.objective) if constrained else 0.0
+        elif not constrained:
+            raise ValueError(f"penalty applies to problems with constraints only (this robust problem's base has "
+                             f"none), got penalty={penalty!r}")
         elif isinstance(penalty, (bool, np.bool_, str, bytes)) or not np.isfinite(_as_float(penalty)) \
                 or _as_float(penalty) < 0:
             raise ValueError(f"penalty must be a finite number >= 0, got {penalty!r}")
         self.penalty = float(penalty)
         self.mixed_info = False
         self.road, self.road_kwargs, self.preset = None, {}, None
-        self.draws_road = False  # the stationary response has no road samples to draw
+        self.draws_road = False  # one fixed problem: no road samples to draw
         self._fixed_ideal = None
         self.observation = context_observation(self._fixed)
         self.bounds = self._fixed.bounds
 
+    @property
+    def penalised(self) -> bool:
+        """Whether the reward is ``-(f + penalty * violation)`` (the ride and robust problems)."""
+        return self.problem_name != "paper"
+
     def objective_function(self, problem):
-        """Batched ``f(X) -> (n,)`` of what the reward is minus: the objective, or for the ride problem the
-        objective plus ``penalty`` times the total violation (one pass for both)."""
-        if isinstance(problem, RideProblem):
+        """Batched ``f(X) -> (n,)`` of what the reward is minus: the objective, or for the ride and robust
+        problems the objective plus ``penalty`` times the total violation (one pass for both)."""
+        if self.penalised:
             key, pen = self.objective, self.penalty
 
             def f(X):
@@ -152,6 +187,13 @@ class DesignTask:
                 return m[key] + pen * problem.violation(X)
             return f
         return problem.objective(self.objective)
+
+    def shown_problem(self, problem):
+        """The problem whose sampled response the single env renders: ``problem`` itself, or for the robust
+        problem its base problem at the population's mean driver mass."""
+        if self.problem_name != "robust":
+            return problem
+        return problem.base.with_conditions(m=problem.distribution.expected_mass)
 
     def _make(self, road_seed: int | None) -> Problem:
         kw = self.road_kwargs if road_seed is None else {**self.road_kwargs, "seed": int(road_seed)}
@@ -203,8 +245,8 @@ class DesignTask:
         Raises ``ValueError`` for actions that are non-finite, of the wrong shape or outside ``[-1, 1]``.
         """
         X = action_to_design(actions, problem.bounds, batched=batched).reshape(-1, len(problem.bounds))
-        if isinstance(problem, RideProblem):
-            return self._ride_outcome(problem, X)
+        if self.penalised:
+            return self._penalised_outcome(problem, X)
         m = problem.metrics(X)
         info = {"x": X, **{k: np.asarray(m[k], dtype=np.float64) for k in INFO_METRICS}}
         if self.mixed_info:
@@ -215,10 +257,10 @@ class DesignTask:
         info.update(self.reset_info(road_seed))
         return Outcome(rewards=-np.asarray(m[self.metric], dtype=np.float64), info=info)
 
-    def _ride_outcome(self, problem: RideProblem, X: np.ndarray) -> Outcome:
+    def _penalised_outcome(self, problem, X: np.ndarray) -> Outcome:
         m = problem.evaluate(X)
         g = problem.constraints(X)  # the same batch: one pass
-        violation = np.maximum(np.column_stack([g[k] for k in problem.constraint_names]), 0.0).sum(axis=1)
+        violation = problem.violation(X)  # sum_j max(g_j, 0), served by the same pass (zeros without constraints)
         info = {"x": X, **{k: np.asarray(v, dtype=np.float64) for k, v in m.items()},
                 **{k: np.asarray(v, dtype=np.float64) for k, v in g.items()},
                 "violation": violation, "feasible": violation == 0.0}
@@ -249,4 +291,4 @@ def info_row(columns: dict, i: int) -> dict:
     return row
 
 
-__all__ = ["INFO_METRICS", "ROAD_SEED_HIGH", "DesignTask", "Outcome", "info_row"]
+__all__ = ["INFO_METRICS", "PROBLEMS", "ROAD_SEED_HIGH", "DesignTask", "Outcome", "info_row"]

@@ -173,7 +173,7 @@ def make_sb3_vec_env(env_id: str = "qcar_gym/SeatSuspension-v0", num_envs: int =
         raise ValueError("the SB3 adapter needs a fixed problem, but this env draws a random ISO 8608 road per "
                          "episode; pass road_kwargs={'seed': s} to fix the road")
     task = base.task
-    if task.problem_name == "ride":  # reward -(f + penalty * violation): the task's own function
+    if task.penalised:  # ride, robust: reward -(f + penalty * violation), the task's own function
         return DesignVecEnv(task.objective_function(task.problem_for(None)), task.bounds, num_envs,
                             observation=task.observation, seed=seed)
     return DesignVecEnv.from_problem(task.problem_for(None), task.objective, num_envs, seed=seed)

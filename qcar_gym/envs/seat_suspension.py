@@ -32,7 +32,8 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     context (driver, vehicle, road) of :mod:`qcar_gym.envs.context` -- ``m/65, m_s/240, m_u/36, k_y/160000,
     c_t/1360, k_t/45005.3``, a one-hot road type (step, bump, ISO 8608), the road level, speed and length.
     It is the same for every episode of one env (a random ISO road changes its phases, not its class or speed),
-    so a contextual env can keep this API.
+    so a contextual env can keep this API. With ``problem="robust"`` it is the base problem's context with the
+    mass distribution's mean as ``m`` (80 kg for the default uniform 50-110 kg).
 
     ## Rewards
     ``reward = -J(x)`` for the design ``x`` of the action, where ``J`` is the chosen objective: ``"mixed"``
@@ -44,12 +45,23 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     ``-(f(x) + penalty * v(x))``: ``f`` one stationary metric (``objective="AW_seat"`` by default, or ``"AW_head"``,
     ``"HA_rms"``, ``"SMA_rms"``, ``"SD_rms"``, ``"TD_rms"``, ``"DTL"``) and ``v = max(rattle, 0) +
     max(road_holding, 0)`` the total constraint violation. The default ``penalty`` is
-    :meth:`~qcar_gym.ride.RideProblem.default_penalty`: ten times the largest ``(f* - f(x)) / v(x)`` over the
-    infeasible designs of an ``11^4`` grid of the box (``f*`` the best feasible value), so that no infeasible
-    design scores better than the constrained optimum (an exact penalty: the best reward is ``-f*``; a linear
-    penalty cannot make EVERY infeasible design worse than every feasible one, the violation tends to 0 at the
-    boundary). About 390 (m/s^2 per unit violation) for ``AW_seat`` in the default scenario, where the best
-    reward is ``-0.2801717``.
+    :meth:`~qcar_gym.ride.RideProblem.default_penalty`, the project's one exact-penalty rule
+    (:mod:`qcar_gym.penalty`): ``P = 10 max(r, s)`` over a ``7^4`` grid of the box, ``r`` the largest ``(f* - f(x))
+    / v(x)`` over its infeasible designs (``f*`` the best feasible value) and ``s = (max f - min f) / max v``, so
+    that no infeasible design scores better than the constrained optimum (an exact penalty: the best reward is
+    ``-f*``; a linear penalty cannot make EVERY infeasible design worse than every feasible one, the violation
+    tends to 0 at the boundary). 389.7 (m/s^2 per unit violation) for ``AW_seat`` in the default scenario, where
+    the best reward is ``-0.2801717``.
+
+    With ``problem="robust"`` (one seat for a driver-mass distribution, :mod:`qcar_gym.robust`) the reward is
+    ``-(f(x) + penalty * v(x))`` the same way: ``f`` a robust objective -- the mean (Gauss quadrature) or the
+    worst case over the masses of a base metric (default the robust problem's own: ``AW_seat`` with
+    ``statistic="mean"``, i.e. ``AW_seat_mean``; name ``"AW_seat_worst"`` or pass ``statistic="worst"`` for the
+    other) -- and ``v`` the total violation of the constraints required for EVERY driver (each the max over the
+    masses). The default ``penalty`` is :meth:`~qcar_gym.robust.RobustProblem.default_penalty`, the same rule on
+    the robust objective (294.6 for ``AW_seat_mean`` in the default robust problem, where the best reward is
+    ``-0.2544049``; it costs the robust reference solve, about 11 s CPU at construction -- pass ``penalty=`` to
+    skip it).
 
     ## Starting State
     There is no dynamic state: ``reset`` returns the context. On a random ISO 8608 road (``road="iso8608"``
@@ -65,7 +77,10 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     ``"ideal"`` (``{"HA", "CF", "SD", "TD"} -> float``) unless ``mixed_info=False`` with an individual objective,
     and ``"road_seed"`` on a random road. With ``problem="ride"``: ``"x"``, every metric ``"AW_seat", "AW_head",
     "HA_rms", "SMA_rms", "SD_rms", "TD_rms", "DTL"``, each constraint value ``"rattle"`` [m] and
-    ``"road_holding"`` (``<= 0`` feasible), ``"violation"`` (float) and ``"feasible"`` (bool).
+    ``"road_holding"`` (``<= 0`` feasible), ``"violation"`` (float) and ``"feasible"`` (bool). With
+    ``problem="robust"``: ``"x"``, ``"<metric>_mean"`` and ``"<metric>_worst"`` of every base metric (ride base:
+    ``AW_seat_mean, ..., DTL_worst``), each constraint's max over the masses, ``"violation"`` and ``"feasible"``
+    (for every driver).
 
     ## Rendering
     ``render_mode=None`` (default) or ``"rgb_array"`` (what stable-baselines3 passes when it builds an env from its
@@ -77,12 +92,21 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     ``gymnasium.make("qcar_gym/SeatSuspension-v0", objective="mixed", road="step", road_kwargs=None,
     mixed_info=True, preset="paper", render_mode=None, **overrides)``, or
     ``gymnasium.make("qcar_gym/SeatSuspension-v0", problem="ride", objective="AW_seat", road_class="C",
-    speed=25.0, s_max=0.035, penalty=None, render_mode=None, **overrides)``
+    speed=25.0, s_max=0.035, penalty=None, render_mode=None, **overrides)``, or
+    ``gymnasium.make("qcar_gym/SeatSuspension-v0", problem="robust", objective=None, base="ride",
+    statistic="mean", distribution="uniform", penalty=None, render_mode=None, **base_keywords)``
 
-    * ``problem``: ``"paper"`` (default) or ``"ride"``. ``road``, ``road_kwargs``, ``mixed_info`` and ``preset``
-      belong to the paper problem, ``road_class``, ``speed``, ``s_max`` and ``penalty`` (finite, >= 0) to the
-      ride problem; giving one to the other raises ``ValueError``. The ride problem's road is stationary: there
-      is no road seed, and its observation is that of an ISO 8608 road of its class and speed.
+    * ``problem``: ``"paper"`` (default), ``"ride"`` or ``"robust"``. ``road``, ``road_kwargs``, ``mixed_info``
+      and ``preset`` belong to the paper problem, ``road_class``, ``speed``, ``s_max`` and ``penalty`` (finite,
+      >= 0) to the ride problem; giving one to the other raises ``ValueError``. The ride problem's road is
+      stationary: there is no road seed, and its observation is that of an ISO 8608 road of its class and speed.
+    * ``problem="robust"`` takes the keywords of ``qcar_gym.make_problem("robust", ...)``: ``base`` (``"ride"``
+      or ``"paper"``), ``statistic``, ``distribution`` (``"uniform"``, ``"normal"`` or a
+      :class:`~qcar_gym.robust.MassDistribution`) and the base problem's keywords (``road_class=``, ``speed=``,
+      ``s_max=``, Params overrides except ``m``; ``road=``/``road_kwargs=``/``preset=`` for ``base="paper"``),
+      and ``penalty``; ``mixed_info`` or a keyword its base does not take raises ``ValueError``. With
+      ``base="paper"`` it has no constraints: ``v = 0``, and ``penalty`` is refused. ``render()`` draws the base
+      problem's sampled response at the distribution's mean mass.
 
     * ``objective``: ``"mixed"`` (alias ``"J_mixed"``), ``"HA"``, ``"CF"``, ``"SD"``, ``"TD"``, ``"SMA"``;
       anything else raises ``ValueError``.
@@ -166,7 +190,7 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
             return empty_frame()
 
         x, value = self._last
-        return design_frame(self._problem, x, value, self.task.metric)
+        return design_frame(self.task.shown_problem(self._problem), x, value, self.task.metric)
 
 
 __all__ = ["SeatSuspensionEnv"]
