@@ -28,9 +28,15 @@ For an :class:`~experiments.config.AmortisedSpec` the track
      weighted mean of the 3 nearest (``dataset-idw``, in normalised design coordinates).
 
 Files (below ``<out>/amortised/<name>/``, each written atomically, the method's ``.json`` last): ``test_set.json``
-(conditions, ``f*``, penalty) and ``<method>/seed-<k>.json`` (the curve: evaluations, per-test-condition regrets
-and feasibility at each point, the final designs). A finished method file with the same definition is reused on
-rerun.
+(conditions, ``f*``, penalty, and the definition they depend on) and ``<method>/seed-<k>.json`` (the curve:
+evaluations, per-test-condition regrets and feasibility at each point, the final designs). A finished method file
+with the same definition is reused on rerun, and so is a test set with the same definition.
+
+``qcar bench --jobs N`` runs the track's independent pieces (:class:`Piece`) on the main sweep's pool of ``N``
+spawned worker processes: the test set's reference solves (each round of candidates at once), then every
+per-condition optimiser run, every dataset baseline's training-condition solve and every ``rl`` run of the pending
+methods. Each piece is deterministic with its own seed and the method files are assembled in a fixed order, so
+the results are the same for any ``N``.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ import pathlib
 import sys
 import time
 import traceback
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -66,43 +73,107 @@ def track_dir(out: str | pathlib.Path, spec: AmortisedSpec) -> pathlib.Path:
 
 
 # The test set ------------------------------------------------------------------------------------------------
-class HeldOutSet:
-    """The held-out conditions of a track with their optima and the scoring function."""
+def solve_condition(problem: str, condition: dict[str, Any], objective: str) -> dict:
+    """The reference optimum of ``problem`` at one condition as plain data ``{"fun", "x", "nfev"}``, or
+    ``{"infeasible": True}`` where no design is feasible (:func:`qcar_gym.reference_for`; other errors raise)."""
+    import qcar_gym
 
-    def __init__(self, spec: AmortisedSpec, master_seed: int):
+    try:
+        r = qcar_gym.reference_for(problem, condition, objective)
+    except ValueError as err:
+        if "no feasible design" in str(err):
+            return {"infeasible": True}
+        raise
+    return {"fun": float(r.fun), "x": [float(v) for v in np.asarray(r.x, dtype=float)], "nfev": int(r.nfev)}
+
+
+def test_set_rounds(spec: AmortisedSpec, master_seed: int):
+    """The held-out conditions, drawn and solved in rounds: a generator that yields each round's candidates
+    (conditions drawn one by one from the test-set seed stream, as many as are still needed), receives their
+    :func:`solve_condition` results (``send``) and returns ``(conditions, optima)`` (``StopIteration.value``),
+    those without a feasible design skipped. It takes exactly the conditions a one-by-one loop would: a round
+    cannot accept more candidates than it draws."""
+    space = spec.space()
+    rng = np.random.default_rng(run_seed(master_seed, _key(spec), "test-set", 0))
+    conds: list[dict[str, Any]] = []
+    optima: list[float] = []
+    draws, limit = 0, MAX_DRAWS_FACTOR * spec.test_size
+    while len(conds) < spec.test_size:
+        need = min(spec.test_size - len(conds), limit - draws)
+        if need <= 0:
+            raise ValueError(f"amortised {spec.name!r}: only {len(conds)} of {draws} drawn conditions have a "
+                             f"feasible design; narrow amortised.ranges (e.g. road_class = ['A', 'B', 'C'])")
+        batch = [space.row(space.sample(rng, 1), 0) for _ in range(need)]
+        draws += need
+        results = yield batch
+        for c, res in zip(batch, results):
+            if not res.get("infeasible"):
+                conds.append(c)
+                optima.append(float(res["fun"]))
+    return conds, optima
+
+
+def draw_test_set(spec: AmortisedSpec, master_seed: int, objective: str) -> tuple[list[dict[str, Any]], list[float]]:
+    """:func:`test_set_rounds` solved in this process."""
+    rounds = test_set_rounds(spec, master_seed)
+    try:
+        batch = next(rounds)
+        while True:
+            batch = rounds.send([solve_condition(spec.problem, c, objective) for c in batch])
+    except StopIteration as stop:
+        return stop.value
+
+
+def held_out_definition(spec: AmortisedSpec, master_seed: int) -> dict:
+    """Everything the test set (conditions, optima, penalty) depends on: a saved one is reused when it matches."""
+    from qcar_gym.reference import CONSTRAINED_SOLVER_VERSION, SOLVER_VERSION
+
+    track = spec.to_dict()
+    return {"track": {k: track[k] for k in ("name", "problem", "objective", "test_size", "ranges", "penalty")},
+            "master_seed": master_seed, "penalty_rule": penalty_rule(),
+            "solver": {"reference": SOLVER_VERSION, "constrained": CONSTRAINED_SOLVER_VERSION}}
+
+
+class HeldOutSet:
+    """The held-out conditions of a track with their optima and the scoring function.
+
+    ``HeldOutSet(spec, master_seed)`` draws and solves them in this process (:func:`draw_test_set`);
+    ``conditions=`` and ``optima=`` give them solved (the penalty is then computed), ``saved=`` (a
+    :meth:`to_dict`) rebuilds one without computing anything.
+    """
+
+    def __init__(self, spec: AmortisedSpec, master_seed: int | None = None, *, conditions: list | None = None,
+                 optima: list | None = None, saved: dict | None = None):
         import qcar_gym
 
         self.spec = spec
         self.space = spec.space()
         self.base = qcar_gym.make_problem(spec.problem)
-        self.objective = spec.objective if spec.objective is not None else self.base.objective_names[0]
-        rng = np.random.default_rng(run_seed(master_seed, _key(spec), "test-set", 0))
-        conds, optima = [], []
-        draws = 0
-        while len(conds) < spec.test_size:
-            if draws >= MAX_DRAWS_FACTOR * spec.test_size:
-                raise ValueError(f"amortised {spec.name!r}: only {len(conds)} of {draws} drawn conditions have a "
-                                 f"feasible design; narrow amortised.ranges (e.g. road_class = ['A', 'B', 'C'])")
-            c = self.space.row(self.space.sample(rng, 1), 0)
-            draws += 1
-            try:
-                f = qcar_gym.reference_for(spec.problem, c, self.objective)
-            except ValueError as err:
-                if "no feasible design" in str(err):
-                    continue
-                raise
-            conds.append(c)
-            optima.append(float(f.fun))
-        self.conditions: list[dict[str, Any]] = conds
-        self.optimum = np.array(optima)
-        self.columns = {k: np.array([c[k] for c in conds]) for k in self.space.names}
+        self.objective = self.objective_of(spec)
         self.constrained = bool(self.base.constraint_names)
-        if not self.constrained:
-            self.penalty = 0.0
-        elif spec.penalty is not None:
-            self.penalty = float(spec.penalty)
+        if saved is not None:
+            conds, optima = [dict(c) for c in saved["conditions"]], list(saved["optimum"])
+            self.penalty = float(saved["penalty"])
         else:
-            self.penalty = penalty_over_conditions(self.base, self.objective, conds, optima)
+            conds = conditions
+            if conds is None:
+                conds, optima = draw_test_set(spec, master_seed, self.objective)
+            if not self.constrained:
+                self.penalty = 0.0
+            elif spec.penalty is not None:
+                self.penalty = float(spec.penalty)
+            else:
+                self.penalty = penalty_over_conditions(self.base, self.objective, conds, optima)
+        self.conditions: list[dict[str, Any]] = conds
+        self.optimum = np.array(optima, dtype=float)
+        self.columns = {k: np.array([c[k] for c in conds]) for k in self.space.names}
+
+    @staticmethod
+    def objective_of(spec: AmortisedSpec) -> str:
+        """The track's objective: the spec's, or its problem's default."""
+        import qcar_gym
+
+        return spec.objective if spec.objective is not None else qcar_gym.make_problem(spec.problem).objective_names[0]
 
     def __len__(self) -> int:
         return len(self.conditions)
@@ -125,61 +196,141 @@ class HeldOutSet:
                 "penalty": self.penalty, "space": self.space.to_dict()}
 
 
+# Pieces: the independent, deterministic units of work the pool runs ---------------------------------------------
+@dataclass(frozen=True)
+class Piece:
+    """One independent piece of an amortised track, run by :func:`execute_piece` (in a worker of the sweep's
+    pool or in this process): its result depends only on its fields, so any number of jobs gives the same.
+
+    Attributes
+    ----------
+    kind : str
+        ``"solve"`` (a reference optimum: a test-set candidate or a dataset baseline's training condition),
+        ``"optimise"`` (one optimiser run from scratch at one test condition) or ``"rl"`` (a whole PPO run).
+    spec : AmortisedSpec
+    method : str
+        The method the piece belongs to (``""`` for the test set).
+    index : int
+        The method's seed index (-1 for the test set).
+    part : int
+        Position of the piece in its method: the test condition (``optimise``), the training or candidate
+        condition (``solve``); 0 for ``rl``.
+    seed : int
+        The piece's own seed (the optimiser's, or the PPO run's).
+    objective : str
+    condition : dict, optional
+        The condition a ``solve`` piece solves.
+    test : dict, optional
+        The test set (:meth:`HeldOutSet.to_dict`) an ``optimise`` / ``rl`` piece scores against.
+    """
+
+    kind: str
+    spec: AmortisedSpec
+    method: str
+    index: int
+    part: int
+    seed: int
+    objective: str
+    condition: dict | None = None
+    test: dict | None = None
+
+
+#: Order of the pieces in the pool's queue (longest first, so the pool ends together; results do not depend on it).
+_PIECE_ORDER = {"rl": 0, "solve": 1, "optimise": 2}
+
+
+def execute_piece(piece: Piece, out_dir=None) -> dict:
+    """Run one piece; never raises on its failure: the result then holds ``"error"`` and ``"traceback"``.
+
+    Results: ``solve`` -- :func:`solve_condition`'s dict; ``optimise`` -- ``{"X" (nfev, 4), "f" (nfev,), "x"
+    (4,)}`` (the optimiser's history and best design); ``rl`` -- ``{"curve", "designs"}``. Each has ``"cpu_s"``
+    (CPU seconds of the piece in its process) and ``"error"`` (``None`` on success).
+    """
+    t0 = time.process_time()
+    try:
+        if piece.kind == "solve":
+            out = solve_condition(piece.spec.problem, piece.condition, piece.objective)
+        else:
+            test = HeldOutSet(piece.spec, saved=piece.test)
+            opts = piece.spec.method_options(piece.method)
+            if piece.kind == "optimise":
+                out = _optimise_one(test, piece.method, piece.spec.budget // len(test), piece.part, piece.seed, opts)
+            elif piece.kind == "rl":
+                curve, X = run_rl(test, piece.spec, piece.seed, opts)
+                out = {"curve": curve, "designs": np.asarray(X).tolist()}
+            else:
+                raise ValueError(f"unknown piece kind {piece.kind!r}")
+        out["error"] = None
+    except Exception as exc:  # noqa: BLE001 - recorded in the method's file, the track goes on
+        out = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
+    out["cpu_s"] = time.process_time() - t0
+    return out
+
+
+def _piece_failure(piece: Piece, out_dir, exc: BaseException, tb: str | None) -> dict:
+    """The result of a piece whose worker died (or could not send its result back)."""
+    return {"error": f"{type(exc).__name__}: {exc}",
+            "traceback": tb if tb is not None else "".join(traceback.format_exception(exc)), "cpu_s": 0.0}
+
+
 # Methods -----------------------------------------------------------------------------------------------------
 def _point(test: HeldOutSet, evaluations: int, X: np.ndarray) -> dict:
     r, ok = test.regret(X)
     return {"evaluations": int(evaluations), "regret": r.tolist(), "feasible": ok.tolist()}
 
 
-def run_per_condition(test: HeldOutSet, method: str, budget: int, seed: int, options: dict) -> tuple[list, np.ndarray]:
-    """A registered optimiser from scratch on each test condition, ``budget // len(test)`` evaluations each."""
+def _optimise_one(test: HeldOutSet, method: str, each: int, i: int, seed: int, options: dict) -> dict:
+    """A registered optimiser from scratch on test condition ``i`` with ``each`` evaluations of ``s(., c_i)``."""
     import optimizers
 
-    each = budget // len(test)
+    cond = {k: np.array([v]) for k, v in test.conditions[i].items()}
+
+    def f(X):
+        n = np.asarray(X).shape[0]
+        return test.score(X, {k: np.repeat(v, n) for k, v in cond.items()})[0]
+
+    res = optimizers.minimize(method, f, test.base.bounds, budget=each, seed=seed, **options)
+    return {"X": np.asarray(res.history.X, dtype=float), "f": np.asarray(res.history.f, dtype=float),
+            "x": np.asarray(res.x, dtype=float)}
+
+
+def method_pieces(test: HeldOutSet, spec: AmortisedSpec, method: str, index: int, master_seed: int) -> list[Piece]:
+    """The pieces of one method run: ``rl`` one; a registered optimiser one per test condition (each its own
+    seed stream, ``SeedSequence(seed).spawn``); ``dataset`` / ``dataset-idw`` one reference solve per training
+    condition (``K = max(dataset_sizes)`` drawn from ``default_rng(seed)``)."""
+    seed = method_definition(spec, method, index, master_seed)["seed"]
+    saved = test.to_dict()
+    if method == "rl":
+        return [Piece("rl", spec, method, index, 0, seed, test.objective, test=saved)]
+    if method in ("dataset", "dataset-idw"):
+        rng = np.random.default_rng(seed)
+        train = [test.space.row(test.space.sample(rng, 1), 0) for _ in range(max(spec.dataset_sizes))]
+        return [Piece("solve", spec, method, index, j, seed, test.objective, condition=c) for j, c in enumerate(train)]
     seqs = np.random.SeedSequence(seed).spawn(len(test))  # one independent stream per test condition
-    best_x = np.empty((len(test), test.base.bounds.shape[0]))
-    traces = []
-    for i, c in enumerate(test.conditions):
-        cond = {k: np.array([v]) for k, v in c.items()}
+    return [Piece("optimise", spec, method, index, i, int(seqs[i].generate_state(1, np.uint64)[0] >> np.uint64(1)),
+                  test.objective, test=saved) for i in range(len(test))]
 
-        def f(X, cond=cond):
-            n = np.asarray(X).shape[0]
-            return test.score(X, {k: np.repeat(v, n) for k, v in cond.items()})[0]
 
-        res = optimizers.minimize(method, f, test.base.bounds, budget=each,
-                                  seed=int(seqs[i].generate_state(1, np.uint64)[0] >> np.uint64(1)), **options)
-        X = np.asarray(res.history.X, dtype=float)
-        fx = np.asarray(res.history.f, dtype=float)
-        traces.append((X, fx))
-        best_x[i] = np.asarray(res.x, dtype=float)
+def per_condition_curve(test: HeldOutSet, each: int, traces: list[dict]) -> tuple[list, np.ndarray]:
+    """The curve of per-condition runs (their histories in test-condition order): every condition's best so far
+    at equal per-condition budgets :data:`CURVE_FRACTIONS` of ``each``; and the final designs."""
     curve = []
     for frac in CURVE_FRACTIONS:
         e = max(1, int(round(frac * each)))
-        Xe = np.array([X[: min(e, len(fx))][np.argmin(fx[: min(e, len(fx))])] for X, fx in traces])
+        Xe = np.array([t["X"][: min(e, len(t["f"]))][np.argmin(t["f"][: min(e, len(t["f"]))])] for t in traces])
         curve.append(_point(test, e * len(test), Xe))
-    return curve, best_x
+    return curve, np.array([t["x"] for t in traces])
 
 
-def run_dataset(test: HeldOutSet, spec: AmortisedSpec, seed: int, idw: bool) -> tuple[list, np.ndarray, dict]:
-    """Nearest (or inverse-distance weighted) reference designs of ``K`` solved training conditions."""
-    import qcar_gym
-
-    rng = np.random.default_rng(seed)
-    K = max(spec.dataset_sizes)
-    train = [test.space.row(test.space.sample(rng, 1), 0) for _ in range(K)]
-    designs, nfev, usable = [], [], []
-    for c in train:
-        try:
-            r = qcar_gym.reference_for(spec.problem, c, test.objective)
-            designs.append(np.asarray(r.x, dtype=float))
-            nfev.append(int(r.nfev))
-            usable.append(True)
-        except ValueError as err:  # an infeasible condition: solved (and charged) for nothing
-            if "no feasible design" not in str(err):
-                raise
-            designs.append(np.full(test.base.bounds.shape[0], np.nan))
-            nfev.append(_infeasible_cost(test.base))
-            usable.append(False)
+def dataset_curve(test: HeldOutSet, spec: AmortisedSpec, train: list[dict], solved: list[dict], idw: bool
+                  ) -> tuple[list, np.ndarray, dict]:
+    """Nearest (or inverse-distance weighted) reference designs of the ``K`` solved training conditions, for
+    each nested size of ``dataset_sizes``, each charged the solver's evaluations (an infeasible condition:
+    solved, and charged, for nothing)."""
+    d_ = test.base.bounds.shape[0]
+    designs = [np.full(d_, np.nan) if r.get("infeasible") else np.asarray(r["x"], dtype=float) for r in solved]
+    nfev = [_infeasible_cost(test.base) if r.get("infeasible") else int(r["nfev"]) for r in solved]
+    usable = [not r.get("infeasible") for r in solved]
     U_train = test.space.normalise({k: np.array([c[k] for c in train]) for k in test.space.names}).astype(float)
     U_test = test.space.normalise(test.columns).astype(float)
     lo, span = test.base.bounds[:, 0], np.ptp(test.base.bounds, axis=1)
@@ -200,7 +351,7 @@ def run_dataset(test: HeldOutSet, spec: AmortisedSpec, seed: int, idw: bool) -> 
             X = np.clip(X, test.base.bounds[:, 0], test.base.bounds[:, 1])
         curve.append(_point(test, sum(nfev[:k]), X))
     if X is None:
-        raise ValueError(f"none of the {K} dataset conditions has a feasible design")
+        raise ValueError(f"none of the {len(train)} dataset conditions has a feasible design")
     return curve, X, {"train_conditions": train, "solver_nfev": nfev}
 
 
@@ -340,29 +491,42 @@ def method_path(out: str | pathlib.Path, spec: AmortisedSpec, method: str, index
     return track_dir(out, spec) / method / f"seed-{index:03d}.json"
 
 
-def run_method(test: HeldOutSet, spec: AmortisedSpec, method: str, index: int, master_seed: int,
-               out: str | pathlib.Path) -> dict:
-    """Run one method for one seed index and write its file; a failure is recorded, not raised."""
+def finish_method(test: HeldOutSet, spec: AmortisedSpec, method: str, index: int, master_seed: int,
+                  out: str | pathlib.Path, pieces: list[Piece], results: dict[int, dict]) -> dict:
+    """Assemble one method run from its pieces' results (by ``part``) and write its file (atomically); a failed
+    piece fails the method (its error and traceback are recorded)."""
     definition = method_definition(spec, method, index, master_seed)
-    seed = definition["seed"]
     rec: dict = {"fingerprint": _fingerprint(definition), "definition": definition, "error": None}
     t0 = time.process_time()
+    ordered = [results[p.part] for p in sorted(pieces, key=lambda p: p.part)]
+    bad = next((r for r in ordered if r["error"] is not None), None)
     try:
-        opts = spec.method_options(method)
-        if method == "rl":
-            curve, X = run_rl(test, spec, seed, opts)
+        if bad is not None:
+            rec["error"], rec["traceback"] = bad["error"], bad.get("traceback")
+        elif method == "rl":
+            rec.update(curve=ordered[0]["curve"], designs=ordered[0]["designs"])
         elif method in ("dataset", "dataset-idw"):
-            curve, X, extra = run_dataset(test, spec, seed, idw=method == "dataset-idw")
-            rec.update(extra)
+            train = [p.condition for p in sorted(pieces, key=lambda p: p.part)]
+            curve, X, extra = dataset_curve(test, spec, train, ordered, idw=method == "dataset-idw")
+            rec.update(curve=curve, designs=np.asarray(X).tolist(), **extra)
         else:
-            curve, X = run_per_condition(test, method, spec.budget, seed, opts)
-        rec.update(curve=curve, designs=np.asarray(X).tolist())
+            curve, X = per_condition_curve(test, spec.budget // len(test), ordered)
+            rec.update(curve=curve, designs=np.asarray(X).tolist())
     except Exception as exc:  # noqa: BLE001 - recorded, the sweep goes on
         rec["error"] = f"{type(exc).__name__}: {exc}"
         rec["traceback"] = traceback.format_exc()
-    rec["cpu_s"] = time.process_time() - t0
+    # CPU time of the method: its pieces (in whichever process ran them) and the assembly here
+    rec["cpu_s"] = sum(r["cpu_s"] for r in ordered) + time.process_time() - t0
     atomic_write_text(method_path(out, spec, method, index), json.dumps(rec, indent=1))
     return rec
+
+
+def run_method(test: HeldOutSet, spec: AmortisedSpec, method: str, index: int, master_seed: int,
+               out: str | pathlib.Path) -> dict:
+    """Run one method for one seed index in this process and write its file; a failure is recorded, not raised."""
+    pieces = method_pieces(test, spec, method, index, master_seed)
+    return finish_method(test, spec, method, index, master_seed, out, pieces,
+                         {p.part: execute_piece(p) for p in pieces})
 
 
 def read_method(out, spec: AmortisedSpec, method: str, index: int, master_seed: int) -> dict | None:
@@ -375,9 +539,96 @@ def read_method(out, spec: AmortisedSpec, method: str, index: int, master_seed: 
     return rec if rec.get("fingerprint") == _fingerprint(method_definition(spec, method, index, master_seed)) else None
 
 
-def run_amortised(config: ExperimentConfig, *, progress: bool = True) -> int:
+def _saved_test_set(spec: AmortisedSpec, master_seed: int, out) -> HeldOutSet | None:
+    """The track's saved test set when its definition matches (so a resumed track does not solve it again)."""
+    try:
+        data = json.loads((track_dir(out, spec) / "test_set.json").read_text())
+        if data.get("fingerprint") != _fingerprint(held_out_definition(spec, master_seed)):
+            return None
+        return HeldOutSet(spec, saved=data)
+    except (FileNotFoundError, json.JSONDecodeError, KeyError, TypeError, ValueError):
+        return None
+
+
+class _Track:
+    """One track's pending work fed to the pool in stages: the test set's rounds of candidate solves (unless a
+    saved test set is reused), then every piece of the pending methods; each method's file is written as soon
+    as its last piece is back."""
+
+    def __init__(self, spec: AmortisedSpec, master_seed: int, out: pathlib.Path, pending: list, progress: bool):
+        self.spec, self.master_seed, self.out, self.pending, self.progress = spec, master_seed, out, pending, progress
+        self.test = _saved_test_set(spec, master_seed, out)
+        self.rounds = None if self.test is not None else test_set_rounds(spec, master_seed)
+        self.batch: list[dict] | None = None  # the round being solved
+        self.solved: dict[int, dict] = {}
+        self.plan: dict[tuple[str, int], list[Piece]] | None = None
+        self.results: dict[tuple[str, int], dict[int, dict]] = {}
+        self._objective = HeldOutSet.objective_of(spec)
+
+    def feed(self) -> list[Piece]:
+        """The next stage's pieces once the current one is complete (``[]`` while results are outstanding)."""
+        if self.test is None:
+            if self.batch is None:  # the first round
+                self.batch = next(self.rounds)
+            elif len(self.solved) < len(self.batch):
+                return []
+            else:  # a round is complete: its results decide the next round, or the test set is done
+                try:
+                    self.batch = self.rounds.send([self.solved[j] for j in range(len(self.batch))])
+                except StopIteration as stop:
+                    self._held_out(*stop.value)
+                    return self.feed()
+            self.solved = {}
+            return [Piece("solve", self.spec, "", -1, j, 0, self._objective, condition=c)
+                    for j, c in enumerate(self.batch)]
+        if self.plan is None:
+            self.plan = {(m, k): method_pieces(self.test, self.spec, m, k, self.master_seed) for m, k in self.pending}
+            self.results = {key: {} for key in self.plan}
+            return sorted((p for ps in self.plan.values() for p in ps), key=lambda p: _PIECE_ORDER.get(p.kind, 9))
+        return []
+
+    def _held_out(self, conditions: list, optima: list) -> None:
+        self.test = HeldOutSet(self.spec, conditions=conditions, optima=optima)
+        saved = {**self.test.to_dict(), "definition": held_out_definition(self.spec, self.master_seed)}
+        saved["fingerprint"] = _fingerprint(saved["definition"])
+        atomic_write_text(track_dir(self.out, self.spec) / "test_set.json", json.dumps(saved, indent=1))
+
+    def take(self, piece: Piece, res: dict) -> None:
+        """One piece's result."""
+        if piece.index < 0:  # a test-set candidate
+            if res["error"] is not None:  # the track cannot go on without its test set
+                raise RuntimeError(f"amortised {self.spec.name!r}: the reference optimum of test-set candidate "
+                                   f"{piece.condition} failed: {res['error']}\n{res.get('traceback', '')}")
+            self.solved[piece.part] = res
+            return
+        key = (piece.method, piece.index)
+        self.results[key][piece.part] = res
+        if len(self.results[key]) == len(self.plan[key]):
+            rec = finish_method(self.test, self.spec, *key, self.master_seed, self.out, self.plan[key],
+                                self.results[key])
+            if self.progress:
+                print(f"  {key[0]} seed {key[1]}: {'failed: ' + rec['error'] if rec['error'] else 'done'} "
+                      f"({rec['cpu_s']:.1f} s CPU)", file=sys.stderr)
+
+
+def run_amortised(config: ExperimentConfig, *, progress: bool = True, jobs: int = 1) -> int:
     """Run every unfinished (track, method, seed index) of ``config.amortised``; returns the number of failures
-    in the final records."""
+    in the final records.
+
+    The independent pieces (:class:`Piece`: the test set's reference solves, a round of candidates at a time;
+    then every per-condition optimiser run, every dataset baseline's reference solve and every ``rl`` run of the
+    pending methods) run on ``jobs`` spawned worker processes, the main sweep's pool
+    (:func:`experiments.runner._iter_local`, one pool per track fed stage by stage); a method's file is written
+    as soon as its last piece is back. Every piece has its own seed and the files are assembled in a fixed
+    order, so they are the same for any ``jobs``. On Ctrl-C / SIGTERM the running pieces are ended and the
+    methods already written are kept (a rerun resumes from them, and reuses the saved test set when its
+    definition matches).
+    """
+    from .runner import _iter_local
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    out = pathlib.Path(config.out)
     failed = 0
     for spec in config.amortised:
         pending = [(m, k) for m in spec.methods for k in range(spec.seeds)
@@ -385,16 +636,18 @@ def run_amortised(config: ExperimentConfig, *, progress: bool = True) -> int:
         if progress:
             print(f"qcar bench: amortised track {spec.name!r}: {len(pending)} method run(s) to do", file=sys.stderr)
         if pending:
-            test = HeldOutSet(spec, config.master_seed)
-            atomic_write_text(track_dir(config.out, spec) / "test_set.json", json.dumps(test.to_dict(), indent=1))
-            for m, k in pending:
-                rec = run_method(test, spec, m, k, config.master_seed, config.out)
-                if progress:
-                    print(f"  {m} seed {k}: {'failed: ' + rec['error'] if rec['error'] else 'done'} "
-                          f"({rec['cpu_s']:.1f} s CPU)", file=sys.stderr)
+            track = _Track(spec, config.master_seed, out, pending, progress)
+            it = _iter_local([], out, jobs, fn=execute_piece, on_failure=_piece_failure, feed=track.feed)
+            try:
+                for piece, res in it:
+                    track.take(piece, res)
+            finally:  # also after Ctrl-C / SIGTERM: end the workers; the methods written so far are kept
+                it.close()
         failed += sum(1 for m in spec.methods for k in range(spec.seeds)
                       if (r := read_method(config.out, spec, m, k, config.master_seed)) is None or r["error"])
     return failed
 
 
-__all__ = ["CURVE_FRACTIONS", "HeldOutSet", "method_path", "read_method", "run_amortised", "run_method", "track_dir"]
+__all__ = ["CURVE_FRACTIONS", "HeldOutSet", "Piece", "draw_test_set", "execute_piece", "finish_method",
+           "held_out_definition", "method_path", "method_pieces", "read_method", "run_amortised", "run_method",
+           "solve_condition", "test_set_rounds", "track_dir"]

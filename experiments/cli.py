@@ -96,10 +96,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
             result = run_sweep(config, jobs=jobs, scheduler=args.scheduler, progress=not args.no_progress,
                                config_text=text)
             n_amortised_failed = 0
-            if config.amortised:  # the [[amortised]] tracks run in this process, after the problem runs
+            if config.amortised:  # the [[amortised]] tracks, after the problem runs, on --jobs local workers
                 from .amortised import run_amortised
 
-                n_amortised_failed = run_amortised(config, progress=not args.no_progress)
+                n_amortised_failed = run_amortised(config, progress=not args.no_progress, jobs=jobs)
     except KeyboardInterrupt as exc:
         what = "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
         print(f"qcar bench: {what}; finished runs are kept in {config.out} and listed in summary.csv: rerun the "
@@ -187,9 +187,11 @@ def register(subparsers) -> None:
                    help="TOML config (default: the packaged experiments/configs/default.toml)")
     p.add_argument("--out", default=None, help="output folder (default: the config's experiment.out)")
     p.add_argument("--jobs", type=_positive, default=None,
-                   help="local worker processes (default: the CPU count); 1 runs in-process")
+                   help="local worker processes (default: the CPU count); 1 runs in-process; [[amortised]] "
+                        "tracks run their pieces on as many")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask distributed scheduler address, e.g. tcp://HOST:PORT (overrides --jobs)")
+                   help="Dask distributed scheduler address, e.g. tcp://HOST:PORT (overrides --jobs for the problem "
+                        "runs; [[amortised]] tracks still run on --jobs local workers)")
     p.add_argument("--optimizers", type=_names, default=None, metavar="A,B", help="only these optimiser labels")
     p.add_argument("--objectives", type=_names, default=None, metavar="X,Y", help="only these objectives")
     p.add_argument("--seeds", type=_positive, default=None, metavar="N", help="seeds per (problem, optimiser)")

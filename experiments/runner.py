@@ -608,9 +608,9 @@ class _Worker:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)
             self._child.close()
 
-    def submit(self, run: RunSpec, out_dir: pathlib.Path) -> None:
+    def submit(self, run, out_dir: pathlib.Path, fn=None) -> None:
         # execute_run is looked up at call time (a replaced one, e.g. in tests, is what runs; pickled by name)
-        self.conn.send((execute_run, run, out_dir))
+        self.conn.send((execute_run if fn is None else fn, run, out_dir))
         self.run = run
 
     def stop(self, timeout: float) -> None:
@@ -624,29 +624,55 @@ class _Worker:
         self.conn.close()
 
 
-def _iter_local(pending: list[RunSpec], out_dir: pathlib.Path, jobs: int):
+def _iter_local(pending: list, out_dir: pathlib.Path, jobs: int, fn=None, on_failure=None, feed=None):
     """Run ``pending`` on ``jobs`` spawned worker processes, yielding ``(run, row)`` as they finish.
+
+    ``fn(item, out_dir)`` runs one item (default :func:`execute_run` on a :class:`RunSpec`; a module-level
+    function, pickled by name, that records its own failures instead of raising) and ``on_failure(item,
+    out_dir, exc, tb)`` gives the result of an item whose worker died or raised (default :func:`_failure_row`).
+    ``feed()``, when given, is called whenever the queue has run dry and a worker is free (after the consumer has
+    seen every result yielded so far) and returns more items (possibly none): work that depends on results runs
+    on the same workers (the amortised track, :mod:`experiments.amortised`, feeds its stages this way). The
+    iteration ends when no item is running and neither the queue nor ``feed`` has any.
 
     Each worker has its own pipe and runs one run at a time, so a worker that dies (killed, out of memory,
     segfault) is exactly its run's failure: that run is recorded as failed, a fresh worker takes its place, and
     every other run goes on undisturbed (a process pool breaks as a whole and leaves the crash to be found by
-    rerunning suspects). On Ctrl-C / SIGTERM / close, the queued runs are dropped and the running ones ended at
-    once; their files are written atomically, so an ended run leaves at most a temporary file.
+    rerunning suspects). Workers start as items need them, at most ``jobs``. On Ctrl-C / SIGTERM / close, the
+    queued runs are dropped and the running ones ended at once; their files are written atomically, so an ended
+    run leaves at most a temporary file.
     """
+    on_failure = _failure_row if on_failure is None else on_failure
+    queue = list(pending)
+
+    def more(feeding: bool) -> bool:
+        if not queue and feeding and feed is not None:
+            queue.extend(feed())
+        return bool(queue)
+
     if jobs == 1:
-        for run in pending:
-            yield run, execute_run(run, out_dir)
+        while more(True):
+            run = queue.pop(0)
+            yield run, (execute_run if fn is None else fn)(run, out_dir)
         return
     ctx = multiprocessing.get_context("spawn")
-    queue = list(pending)
     workers: list[_Worker] = []
     clean_end = False
+
+    def dispatch(feeding: bool) -> None:
+        """Give queued items to free workers, starting workers (up to ``jobs``) as needed."""
+        while more(feeding):
+            w = next((w for w in workers if w.run is None), None)
+            if w is None:
+                if len(workers) >= jobs:
+                    return
+                w = _Worker(ctx)
+                workers.append(w)  # listed before it starts: an interrupt in start() still stops it
+                w.start()
+            w.submit(queue.pop(0), out_dir, fn)
+
     try:
-        for _ in range(min(jobs, len(queue))):
-            workers.append(_Worker(ctx))  # listed before it starts: an interrupt in start() still stops it
-            workers[-1].start()
-        for w in workers:
-            w.submit(queue.pop(0), out_dir)
+        dispatch(True)
         while any(w.run is not None for w in workers):
             busy = [w for w in workers if w.run is not None]
             ready = set(multiprocessing.connection.wait([x for w in busy for x in (w.conn, w.proc.sentinel)]))
@@ -658,26 +684,22 @@ def _iter_local(pending: list[RunSpec], out_dir: pathlib.Path, jobs: int):
                 if w.conn in ready:
                     with contextlib.suppress(EOFError, OSError):
                         reply = w.conn.recv()
-                if reply is None:  # the process died without answering
+                if reply is None:  # the process died without answering: a fresh worker takes its place
                     w.proc.join(10)
-                    row = _failure_row(run, out_dir, BrokenProcessPool(
-                        f"the worker process running this run died (exit code {w.proc.exitcode})"))
+                    row = on_failure(run, out_dir, BrokenProcessPool(
+                        f"the worker process running this run died (exit code {w.proc.exitcode})"), None)
                     workers.remove(w)
                     w.stop(0)
-                    if queue:
-                        w = _Worker(ctx)
-                        workers.append(w)
-                        w.start()
                 elif reply[0] == "ok":
                     row = reply[1]
                 else:
                     exc, tb = reply[1], reply[2]
                     if isinstance(exc, OSError):  # the worker could not write the run's files: I/O error
                         raise exc
-                    row = _failure_row(run, out_dir, exc, tb)
-                if queue:
-                    w.submit(queue.pop(0), out_dir)
+                    row = on_failure(run, out_dir, exc, tb)
+                dispatch(False)  # keep the workers busy while the consumer looks at the result
                 yield run, row
+                dispatch(True)  # what the consumer's decisions added
         clean_end = True
     finally:
         for w in workers:

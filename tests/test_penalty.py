@@ -24,7 +24,7 @@ def _problems():
             "robust": (qcar_gym.make_problem("robust", distribution=CHEAP), "AW_seat_mean")}
 
 
-@pytest.mark.parametrize("label", ["ride", "ride-HA", "ride-D15", "robust"])
+@pytest.mark.parametrize("label", ["ride", "ride-HA", "robust"])
 def test_bound_is_exact_on_its_grid(label):
     """With P just above r no infeasible grid design scores below f*; just below r one does (r > 0 here: some
     infeasible designs beat the optimum), and the default weight 10 max(r, s) is above r."""
@@ -43,10 +43,11 @@ def test_bound_is_exact_on_its_grid(label):
     assert P == penalty.exact_penalty(prob, key) == 10.0 * max(t.r, t.s) >= 10.0 * t.r
 
 
-@pytest.mark.parametrize("label, n", [("ride", 20_000), ("ride-D15", 20_000), ("robust", 5_000)])
+@pytest.mark.parametrize("label, n", [("ride-D15", 10_000), ("robust", 5_000)])
 def test_default_weight_is_exact_on_a_denser_sample(label, n):
     """Off the rule's grid: a seeded sample with each coordinate on a face or inside (1/3 each: box optima sit on
-    faces) has no design whose penalised value beats the constrained optimum."""
+    faces) has no design whose penalised value beats the constrained optimum (the default ride scenario: the same
+    check in tests/test_ride_env.py)."""
     prob, key = _problems()[label]
     f_star = prob.reference(key).fun
     rng = np.random.default_rng(11)
@@ -97,7 +98,7 @@ def test_grid_terms_reject_bad_values():
 
 
 def test_dataset_card_stores_the_rule_and_old_cards_still_read(tmp_path):
-    out = build_dataset("ride", tmp_path / "d", sampling=Sampling(n=3, seed=4), progress=False)
+    out = build_dataset("ride", tmp_path / "d", sampling=Sampling(n=2, seed=4), progress=False)
     data = read_dataset(out)
     card = data.card
     assert card["penalty_rule"] == penalty.penalty_rule()

@@ -1,0 +1,101 @@
+"""The amortised track on the sweep's worker pool: the same files and report for --jobs 1 and 2, a resumed track
+reuses its test set and finished methods, and an interrupted one keeps the methods it finished."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from experiments import amortised
+from experiments.amortised import read_method, run_amortised, track_dir
+from experiments.amortised_report import amortised_section
+from experiments.config import config_from_dict
+
+TINY = {
+    "name": "tiny", "test_size": 2, "budget": 32, "methods": ["random", "dataset-idw"], "dataset_sizes": [1],
+    "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
+}
+# (random search: CMA-ES is the same through the pool, but importing cma costs each spawned worker 1.2 s CPU)
+RL = {"methods": ["rl", "cmaes", "dataset-idw"], "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8]}}}
+
+
+def _config(out, **changes):
+    return config_from_dict({"experiment": {"out": str(out), "master_seed": 8}, "amortised": [{**TINY, **changes}]})
+
+
+def _same_for_jobs_1_and_2(tmp_path_factory, **changes):
+    one = _config(tmp_path_factory.mktemp("jobs1"), **changes)
+    two = _config(tmp_path_factory.mktemp("jobs2"), **changes)
+    assert run_amortised(one, progress=False, jobs=1) == 0
+    assert run_amortised(two, progress=False, jobs=2) == 0
+    assert _files(one) == _files(two)  # curves (regrets, feasibility, evaluations), designs, training conditions
+    # the report's numbers: the same table (the figure's name is the same too)
+    assert amortised_section(one, one.out) == amortised_section(two, two.out)
+    return one, two
+
+
+def _files(cfg) -> dict:
+    spec = cfg.amortised[0]
+    recs = {m: read_method(cfg.out, spec, m, 0, cfg.master_seed) for m in spec.methods}
+    for rec in recs.values():
+        assert rec is not None and rec["error"] is None, rec and rec.get("traceback")
+        rec.pop("cpu_s")  # where the CPU time was spent is the one thing jobs may change
+    test = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())
+    return {"records": recs, "test_set": test}
+
+
+@pytest.fixture(scope="module")
+def serial_and_pooled(tmp_path_factory):
+    return _same_for_jobs_1_and_2(tmp_path_factory)
+
+
+def test_jobs_1_and_2_give_the_same_results(serial_and_pooled):
+    one, _ = serial_and_pooled
+    assert len(_files(one)["records"]["random"]["curve"]) == len(amortised.CURVE_FRACTIONS)
+
+
+@pytest.mark.slow
+def test_jobs_1_and_2_give_the_same_results_with_rl(tmp_path_factory):
+    """The PPO run in a spawned worker (torch imported there) gives the in-process run's curve and designs."""
+    pytest.importorskip("stable_baselines3")
+    _same_for_jobs_1_and_2(tmp_path_factory, **RL)
+
+
+def test_a_rerun_reuses_the_test_set_and_the_finished_methods(serial_and_pooled, monkeypatch):
+    one, _ = serial_and_pooled
+    spec = one.amortised[0]
+    before = _files(one)
+    kept = amortised.method_path(one.out, spec, "dataset-idw", 0).read_text()
+    amortised.method_path(one.out, spec, "random", 0).unlink()
+
+    def no_solving(*args, **kwargs):
+        raise AssertionError("the saved test set should have been reused")
+
+    monkeypatch.setattr(amortised, "solve_condition", no_solving)
+    assert run_amortised(one, progress=False, jobs=1) == 0
+    assert amortised.method_path(one.out, spec, "dataset-idw", 0).read_text() == kept  # not run again
+    assert _files(one) == before
+
+
+def test_an_interrupted_track_keeps_the_methods_it_finished(tmp_path, monkeypatch):
+    cfg = _config(tmp_path, methods=["de", "random"])
+    spec = cfg.amortised[0]
+    real = amortised._optimise_one
+
+    def interrupt_random(test, method, *args):
+        if method == "random":
+            raise KeyboardInterrupt
+        return real(test, method, *args)
+
+    monkeypatch.setattr(amortised, "_optimise_one", interrupt_random)
+    with pytest.raises(KeyboardInterrupt):
+        run_amortised(cfg, progress=False, jobs=1)
+    done = read_method(cfg.out, spec, "de", 0, cfg.master_seed)
+    assert done is not None and done["error"] is None
+    assert not amortised.method_path(cfg.out, spec, "random", 0).exists()
+
+
+def test_jobs_must_be_a_positive_integer(tmp_path):
+    with pytest.raises(ValueError, match="jobs must be a positive integer"):
+        run_amortised(_config(tmp_path), jobs=0)
