@@ -630,8 +630,8 @@ def _iter_local(pending: list, out_dir: pathlib.Path, jobs: int, fn=None, on_fai
     ``fn(item, out_dir)`` runs one item (default :func:`execute_run` on a :class:`RunSpec`; a module-level
     function, pickled by name, that records its own failures instead of raising) and ``on_failure(item,
     out_dir, exc, tb)`` gives the result of an item whose worker died or raised (default :func:`_failure_row`).
-    ``feed()``, when given, is called whenever the queue has run dry and a worker is free (after the consumer has
-    seen every result yielded so far) and returns more items (possibly none): work that depends on results runs
+    ``feed()``, when given, is called whenever the queue has run dry (at the start, and after the consumer has
+    seen each result) and returns more items (possibly none): work that depends on earlier results runs
     on the same workers (the amortised track, :mod:`experiments.amortised`, feeds its stages this way). The
     iteration ends when no item is running and neither the queue nor ``feed`` has any.
 

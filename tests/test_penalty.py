@@ -20,7 +20,7 @@ CHEAP = MassDistribution(nodes=2, worst_points=2)  # 4 masses per design (as in 
 def _problems():
     return {"ride": (qcar_gym.make_problem("ride"), "AW_seat"),
             "ride-HA": (qcar_gym.make_problem("ride"), "HA_rms"),
-            "ride-D15": (qcar_gym.make_problem("ride", road_class="C", speed=33.0, m=95.0), "AW_seat"),
+            "ride-95kg-33ms": (qcar_gym.make_problem("ride", road_class="C", speed=33.0, m=95.0), "AW_seat"),
             "robust": (qcar_gym.make_problem("robust", distribution=CHEAP), "AW_seat_mean")}
 
 
@@ -43,7 +43,7 @@ def test_bound_is_exact_on_its_grid(label):
     assert P == penalty.exact_penalty(prob, key) == 10.0 * max(t.r, t.s) >= 10.0 * t.r
 
 
-@pytest.mark.parametrize("label, n", [("ride-D15", 10_000), ("robust", 5_000)])
+@pytest.mark.parametrize("label, n", [("ride-95kg-33ms", 10_000), ("robust", 5_000)])
 def test_default_weight_is_exact_on_a_denser_sample(label, n):
     """Off the rule's grid: a seeded sample with each coordinate on a face or inside (1/3 each: box optima sit on
     faces) has no design whose penalised value beats the constrained optimum (the default ride scenario: the same

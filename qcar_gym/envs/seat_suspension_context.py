@@ -31,8 +31,10 @@ class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Rewards
     As ``SeatSuspension-v0`` at the episode's condition: ``-f(x)`` on the paper problem (``J_mixed`` normalised by
     the ideal point OF THAT CONDITION), ``-(f(x) + penalty * v(x))`` on the ride problem with ``v`` the total
-    constraint violation (rattle [m] + road holding [1]) and ``penalty`` the ride default
-    (:meth:`~qcar_gym.envs.context_task.ContextTask.default_penalty`) unless given.
+    constraint violation (rattle [m] + road holding [1]) and ``penalty`` the ride default unless given
+    (:meth:`~qcar_gym.envs.context_task.ContextTask.default_penalty`: the project's one exact-penalty rule,
+    :mod:`qcar_gym.penalty`, pooled over the shipped dataset's conditions -- 436.3 for ``AW_seat``; computed from
+    the dataset's rows on first use, about 7 s CPU, when its card predates the rule).
 
     ## Starting State
     ``reset`` draws the condition from ``self.np_random`` (uniform over the problem's ranges, or over
