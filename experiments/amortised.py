@@ -87,7 +87,7 @@ def solve_condition(problem: str, condition: dict[str, Any], objective: str) -> 
     return {"fun": float(r.fun), "x": [float(v) for v in np.asarray(r.x, dtype=float)], "nfev": int(r.nfev)}
 
 
-def test_set_rounds(spec: AmortisedSpec, master_seed: int):
+def held_out_rounds(spec: AmortisedSpec, master_seed: int):
     """The held-out conditions, drawn and solved in rounds: a generator that yields each round's candidates
     (conditions drawn one by one from the test-set seed stream, as many as are still needed), receives their
     :func:`solve_condition` results (``send``) and returns ``(conditions, optima)`` (``StopIteration.value``),
@@ -114,8 +114,8 @@ def test_set_rounds(spec: AmortisedSpec, master_seed: int):
 
 
 def draw_test_set(spec: AmortisedSpec, master_seed: int, objective: str) -> tuple[list[dict[str, Any]], list[float]]:
-    """:func:`test_set_rounds` solved in this process."""
-    rounds = test_set_rounds(spec, master_seed)
+    """:func:`held_out_rounds` solved in this process."""
+    rounds = held_out_rounds(spec, master_seed)
     try:
         batch = next(rounds)
         while True:
@@ -558,7 +558,7 @@ class _Track:
     def __init__(self, spec: AmortisedSpec, master_seed: int, out: pathlib.Path, pending: list, progress: bool):
         self.spec, self.master_seed, self.out, self.pending, self.progress = spec, master_seed, out, pending, progress
         self.test = _saved_test_set(spec, master_seed, out)
-        self.rounds = None if self.test is not None else test_set_rounds(spec, master_seed)
+        self.rounds = None if self.test is not None else held_out_rounds(spec, master_seed)
         self.batch: list[dict] | None = None  # the round being solved
         self.solved: dict[int, dict] = {}
         self.plan: dict[tuple[str, int], list[Piece]] | None = None
@@ -649,5 +649,5 @@ def run_amortised(config: ExperimentConfig, *, progress: bool = True, jobs: int 
 
 
 __all__ = ["CURVE_FRACTIONS", "HeldOutSet", "Piece", "draw_test_set", "execute_piece", "finish_method",
-           "held_out_definition", "method_path", "method_pieces", "read_method", "run_amortised", "run_method",
-           "solve_condition", "test_set_rounds", "track_dir"]
+           "held_out_definition", "held_out_rounds", "method_path", "method_pieces", "read_method", "run_amortised",
+           "run_method", "solve_condition", "track_dir"]
