@@ -58,6 +58,7 @@ def test_epsilon_front_of_an_analytic_problem():
     np.testing.assert_allclose(F(front.X), front.F)
 
 
+@pytest.mark.slow  # covered by the shipped constrained ride front's test (feasible, anchored, not beaten)
 def test_epsilon_front_with_a_constraint():
     # the same problem with x1 >= 0.4 (g = 0.4 - x1 <= 0): the front is the segment x1 in [0.4, 1], x2 = 0
     def F(X):

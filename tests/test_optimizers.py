@@ -435,6 +435,7 @@ def rastrigin(X):
     return 10.0 * X.shape[1] + np.sum(X**2 - 10.0 * np.cos(2.0 * np.pi * X), axis=1)
 
 
+@pytest.mark.slow  # the restart rules themselves: test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget
 def test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget():
     seeds = range(6)
     single = [optimizers.minimize("cmaes", rastrigin, RASTRIGIN_BOX, budget=3000, seed=s) for s in seeds]

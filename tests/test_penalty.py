@@ -24,7 +24,9 @@ def _problems():
             "robust": (qcar_gym.make_problem("robust", distribution=CHEAP), "AW_seat_mean")}
 
 
-@pytest.mark.parametrize("label", ["ride", "ride-HA", "robust"])
+# robust (21 constrained solves' worth) is slow-marked: the same rule on the same grid as the ride cases; the
+# robust env's reward test and test_default_weight_is_exact_on_a_denser_sample cover the robust problem's use of it
+@pytest.mark.parametrize("label", ["ride", "ride-HA", pytest.param("robust", marks=pytest.mark.slow)])
 def test_bound_is_exact_on_its_grid(label):
     """With P just above r no infeasible grid design scores below f*; just below r one does (r > 0 here: some
     infeasible designs beat the optimum), and the default weight 10 max(r, s) is above r."""

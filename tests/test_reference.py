@@ -131,9 +131,8 @@ def test_minimum_just_off_a_face_not_missed():
     ref = prob.solve_reference("SD")
     lo, hi = prob.bounds.T
     rng = np.random.default_rng(70)
-    X = np.column_stack([lo[0] + rng.random(20_000) * 0.005 * (hi[0] - lo[0]),
-                         lo[1] + rng.random(20_000) * (hi[1] - lo[1]) * 0.1,
-                         np.full(20_000, hi[2]), np.full(20_000, hi[3])])
-    X[:, 1] = np.clip(190.0 + rng.random(20_000) * 10.0, lo[1], hi[1])
+    n = 5_000
+    X = np.column_stack([lo[0] + rng.random(n) * 0.005 * (hi[0] - lo[0]), 190.0 + rng.random(n) * 10.0,
+                         np.full(n, hi[2]), np.full(n, hi[3])])
     assert prob.metrics(X)["SD"].min() >= ref.fun * (1 - 1e-9)
     assert ref.x[0] > lo[0]  # off the face

@@ -334,7 +334,8 @@ def _start_bench(out: pathlib.Path, jobs: int, budget: int) -> subprocess.Popen:
 
 
 @pytest.mark.skipif(not pathlib.Path("/proc/self/stat").exists(), reason="needs /proc")
-@pytest.mark.parametrize("how", ["SIGTERM", "Ctrl-C"])
+# Ctrl-C (SIGINT) is slow-marked: SIGTERM goes through the same KeyboardInterrupt path after its own handler
+@pytest.mark.parametrize("how", ["SIGTERM", pytest.param("Ctrl-C", marks=pytest.mark.slow)])
 def test_sigterm_stops_like_ctrl_c_and_ends_the_workers(tmp_path, how):
     out = tmp_path / "out"
     proc = _start_bench(out, jobs=2, budget=500_000)  # tens of seconds per run: stopped long before its end
