@@ -303,7 +303,8 @@ class Problem(ParamsDesignBox):
         # the reference solver's evaluator when no objective needs VDV (the step's VDV is its costliest part)
         if self._z_r is not None:
             return self.metrics(X)
-        X = as_designs(X, self.params)
+        # the solver's points are float (n, 4) arrays pinned into the box (reference.unit_to_box): no validation
+        X = np.asarray(X, dtype=float)
         return _check_finite(step_metrics(self.params, X, self.road.h, vdv=False), X)
 
     def _reference_grid(self, grid: int, vdv: bool = True) -> GridValues:
@@ -338,6 +339,8 @@ class Problem(ParamsDesignBox):
 def _check_finite(m: dict[str, np.ndarray], X: np.ndarray) -> dict[str, np.ndarray]:
     """``m`` itself, or ``ValueError`` naming the first design and metric that is not finite."""
     for key, values in m.items():
+        if np.isfinite(values).all():  # the usual case, cheaply
+            continue
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
             i = int(bad[0])

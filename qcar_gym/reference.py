@@ -350,8 +350,12 @@ def reference_minima(
     def f_objs(Upts: np.ndarray, objs: np.ndarray) -> np.ndarray:
         # values of points Upts (m, d), point i for objective objs[i], in one call of the evaluator
         M = metrics_fn(box.to_x(Upts))
+        present = np.unique(objs)
+        if present.size == 1:  # one objective's points: no slicing
+            nfev_obj[present[0]] += len(objs)
+            return np.asarray(fns[present[0]](M), dtype=float)
         out = np.empty(len(objs))
-        for o in np.unique(objs):
+        for o in present:
             sel = objs == o
             out[sel] = np.asarray(fns[o]({k: v[sel] for k, v in M.items()}), dtype=float)
             nfev_obj[o] += int(sel.sum())

@@ -144,6 +144,8 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.nd
     ``VDV`` out (a quarter of the work; the reference solver needs it only for the VDV objective).
     """
     X = np.atleast_2d(X)
+    if X.shape[0] <= _CHUNK:  # one chunk (the reference solver's small batches): nothing to join
+        return _step_metrics_chunk(params, X, h, m, vdv)
     parts = [_step_metrics_chunk(params, X[i : i + _CHUNK], h, None if m is None else m[i : i + _CHUNK], vdv)
              for i in range(0, X.shape[0], _CHUNK)]
     return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
