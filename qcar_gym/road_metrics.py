@@ -67,19 +67,11 @@ def _phi12(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=4)
-def _toeplitz_index(B: int) -> np.ndarray:
-    """``idx[i, l] = max(i - l, 0)``: gathers a lower-triangular Toeplitz matrix from its first column."""
+def _toeplitz_gather(B: int) -> tuple[np.ndarray, np.ndarray]:
+    """``idx[i, l] = max(i - l, 0)`` and the lower-triangular mask of ones ``(B, B)``: ``g[idx] * mask`` is the
+    lower-triangular Toeplitz matrix of the first column ``g``."""
     i = np.arange(B)
-    return np.maximum(i[:, None] - i[None, :], 0)
-
-
-class _Lower(dict):
-    def __missing__(self, B: int) -> np.ndarray:
-        self[B] = np.tril(np.ones((B, B)))
-        return self[B]
-
-
-_LOWER = _Lower()  # B -> the (B, B) lower-triangular mask of ones
+    return np.maximum(i[:, None] - i[None, :], 0), np.tril(np.ones((B, B)))
 
 
 class _RoadLift:
@@ -142,7 +134,8 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     # Block b of output o: y[o, i] = sum_{l<=i} g[o, i-l] u[bB+l] + Re sum_m coef_om mu_m^i p_{m,b}, i.e.
     # Wu (B x B) @ u_b + Wp (B x 2M) @ [Re p_b, Im p_b]: Wu the lower-triangular Toeplitz matrix of g,
     # Wp[i] = (Re, -Im)(coef_om mu_m^i), interleaved like p viewed as real numbers.
-    Wu = g[..., _toeplitz_index(B)] * _LOWER[B]  # (n, 4, B, B): Wu[i, l] = g[i - l], l <= i
+    idx, lower = _toeplitz_gather(B)
+    Wu = g[..., idx] * lower  # (n, 4, B, B): Wu[i, l] = g[i - l], l <= i
     Wp = np.empty((n, 4, B, M), dtype=complex)
     np.multiply(coef[:, :, None, :], powers.transpose(0, 2, 1)[:, None, :B, :], out=Wp)
     Wp = np.conj(Wp, out=Wp).view(float)  # (n, 4, B, 2M)
