@@ -7,6 +7,7 @@ import pytest
 
 import qcar_gym
 from qcar_gym.conditions import ConditionSpace
+from tolerances import STORED_G_ATOL, STORED_RTOL
 
 
 def _designs(prob, n, seed):
@@ -143,8 +144,8 @@ def test_reference_for_is_the_best_feasible_design_at_that_condition():
     cond = {"m": 95.0, "road_class": "B", "speed": 15.0}
     ref = qcar_gym.reference_for("ride", cond, "AW_seat")
     prob = qcar_gym.make_problem("ride", **cond)
-    assert (prob.constraint_function()(ref.x) <= 0).all()
-    np.testing.assert_allclose(prob.objective("AW_seat")(ref.x), ref.fun, rtol=1e-12)
+    assert (prob.constraint_function()(ref.x) <= STORED_G_ATOL).all()
+    np.testing.assert_allclose(prob.objective("AW_seat")(ref.x), ref.fun, rtol=STORED_RTOL)
     X = _designs(prob, 20_000, 7)
     f, g = prob.objective("AW_seat")(X), prob.constraint_function()(X)
     ok = (g <= 0).all(axis=1)

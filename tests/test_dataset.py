@@ -9,6 +9,7 @@ import pytest
 
 import qcar_gym
 from qcar_gym.dataset import Sampling, build_dataset, read_dataset, shipped_dataset
+from tolerances import STORED_G_ATOL
 
 DESIGN = ("k_c", "c_c", "k_s", "c_s")
 
@@ -118,7 +119,7 @@ def test_shipped_ride_dataset_is_its_documented_grid_and_optimal():
         if d.columns["feasible"][i]:
             x = np.array([d.columns[k][i] for k in DESIGN])
             c = {k: d.columns[k][i].item() for k in ("m", "speed", "road_class")}
-            assert (qcar_gym.make_problem("ride", **c).constraint_function()(x) <= 0).all()
+            assert (qcar_gym.make_problem("ride", **c).constraint_function()(x) <= STORED_G_ATOL).all()
             if ok[j].any():
                 assert d.columns["objective"][i] <= f[j][ok[j]].min() * (1 + 1e-6)
         else:

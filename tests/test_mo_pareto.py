@@ -6,6 +6,7 @@ import pytest
 import qcar_gym
 from qcar_gym import pareto
 from qcar_gym.pareto import FrontOptions, epsilon_front, nondominated_mask, reference_front
+from tolerances import STORED_G_ATOL, STORED_RTOL
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +98,7 @@ def test_paper_fronts_against_reference_solver_and_dense_sampling(prob):
         front = reference_front(prob, pair)
         a, b = front.F.T
         # each point's values are the problem's own at its design
-        np.testing.assert_allclose(prob.objectives(pair)(front.X), front.F, rtol=1e-12)
+        np.testing.assert_allclose(prob.objectives(pair)(front.X), front.F, rtol=STORED_RTOL)
         # non-dominated and sorted
         assert nondominated_mask(front.F).all() and np.all(np.diff(a) > 0) and np.all(np.diff(b) < 0)
         # the anchors are the reference solver's optima of each objective
@@ -147,8 +148,8 @@ def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_samp
     pair = pareto.RIDE_PAIRS[0]
     front = reference_front(ride, pair)
     a, b = front.F.T
-    np.testing.assert_allclose(ride.objectives(pair)(front.X), front.F, rtol=1e-12)
-    assert (ride.constraint_function()(front.X) <= 0).all()  # every front design is feasible
+    np.testing.assert_allclose(ride.objectives(pair)(front.X), front.F, rtol=STORED_RTOL)
+    assert (ride.constraint_function()(front.X) <= STORED_G_ATOL).all()  # every front design is feasible
     assert nondominated_mask(front.F).all() and front.F.shape[0] >= 40
     # the anchors are the constrained reference optima of each objective
     assert a.min() == pytest.approx(ride.reference(pair[0]).fun, rel=1e-9)

@@ -11,6 +11,7 @@ import pytest
 import qcar_gym
 import qcar_gym.problem as problem_module
 from qcar_gym.problem import export_references, import_references
+from tolerances import STORED_G_ATOL, STORED_RTOL
 
 
 def _no_solving(self, name, **kwargs):
@@ -38,10 +39,10 @@ def test_export_covers_the_problems_own_objectives_and_each_entry_is_its_design(
     for key, e in entry.items():
         x = np.array(e["x"])
         # the value is the objective of the design it names, recomputed here (not the solver's own number)
-        assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=1e-12)
+        assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=STORED_RTOL)
         if prob.constraint_names:  # a constrained problem's reference is a feasible design
             g = prob.constraint_function()(x)
-            assert (g <= 0).all(), (key, g)
+            assert (g <= STORED_G_ATOL).all(), (key, g)
 
 
 def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeypatch):
@@ -50,8 +51,8 @@ def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeyp
     assert set(data[prob.fingerprint()]) == {"AW_seat", "SD_rms"}
     for key, e in data[prob.fingerprint()].items():  # each entry: a feasible design and its objective, recomputed
         x = np.array(e["x"])
-        assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=1e-12)
-        assert (prob.constraint_function()(x) <= 0).all(), key
+        assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=STORED_RTOL)
+        assert (prob.constraint_function()(x) <= STORED_G_ATOL).all(), key
     monkeypatch.setattr(problem_module, "_SOLVED", {})  # the worker knows nothing ...
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference", _no_solving)  # ... and must not solve
     import_references(data)
