@@ -14,8 +14,8 @@ from tolerances import STORED_G_ATOL
 DESIGN = ("k_c", "c_c", "k_s", "c_s")
 
 
-def test_build_writes_csv_parquet_and_card(tmp_path):
-    out = build_dataset("ride", tmp_path / "d", sampling=Sampling("uniform", n=3, seed=5), progress=False)
+def test_build_writes_csv_parquet_and_card(small_ride_dataset):
+    out = small_ride_dataset  # build_dataset("ride", ..., sampling=Sampling("uniform", n=3, seed=5)): conftest.py
     d = read_dataset(out)
     card = d.card
     assert card["problem"] == "ride" and card["objective"] == "AW_seat" and card["rows"] == 3

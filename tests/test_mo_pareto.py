@@ -43,6 +43,26 @@ def test_nondominated_mask_two_objective_sweep_matches_pairwise_definition():
         np.testing.assert_array_equal(nondominated_mask(F), nondominated_mask(np.column_stack([F, np.ones(len(F))])))
 
 
+def test_epsilon_front_of_an_analytic_problem_with_anchors_on_the_box():
+    # f1 = |x|^2, f2 = |x - (1, 0)|^2 over x1 in [0.25, 0.75]: both objectives' minima lie on a face of the box
+    # (as most of the quarter car's optima do), the Pareto set is the segment x2 = 0, 0.25 <= x1 <= 0.75, and the
+    # front is f2 = (1 - sqrt(f1))^2 for f1 in [1/16, 9/16]
+    def F(X):
+        return np.column_stack([(X ** 2).sum(axis=1), ((X - [1.0, 0.0]) ** 2).sum(axis=1)])
+
+    front = epsilon_front(F, [[0.25, 0.75], [-1.0, 1.0]],
+                          options=FrontOptions(n_eps=5, grid=5, starts=1, refine=1, neighbours=2))
+    f1, f2 = front.F.T
+    assert front.F.shape[0] >= 6
+    np.testing.assert_allclose(f2, (1 - np.sqrt(f1)) ** 2, atol=1e-9)
+    assert f1.min() == pytest.approx(1 / 16, abs=1e-12) and f2.min() == pytest.approx(1 / 16, abs=1e-12)
+    assert np.all(np.diff(f1) > 0) and np.all(np.diff(f2) < 0)
+    np.testing.assert_allclose(front.X[:, 1], 0.0, atol=1e-3)
+    np.testing.assert_allclose(F(front.X), front.F)
+
+
+@pytest.mark.slow  # the box-anchored variant above runs by default; here both minima are interior (~7 CPU-s: the
+# first ε of each sweep is the other objective's minimum, a one-point feasible set that SLSQP polishes to maxiter)
 def test_epsilon_front_of_an_analytic_problem():
     # f1 = |x|^2, f2 = |x - (1, 0)|^2: the Pareto set is the segment x2 = 0, 0 <= x1 <= 1, and the front is
     # f2 = (1 - sqrt(f1))^2 for f1 in [0, 1].

@@ -5,13 +5,14 @@ the pooled rule over conditions, and the dataset card storing it (old cards stil
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 
 import qcar_gym
 from qcar_gym import penalty
-from qcar_gym.dataset import Sampling, build_dataset, dataset_penalty, read_dataset
+from qcar_gym.dataset import dataset_penalty, read_dataset
 from qcar_gym.robust import MassDistribution
 
 CHEAP = MassDistribution(nodes=2, worst_points=2)  # 4 masses per design (as in test_robust_env)
@@ -101,8 +102,8 @@ def test_grid_terms_reject_bad_values():
         penalty.pool([])
 
 
-def test_dataset_card_stores_the_rule_and_old_cards_still_read(tmp_path):
-    out = build_dataset("ride", tmp_path / "d", sampling=Sampling(n=2, seed=4), progress=False)
+def test_dataset_card_stores_the_rule_and_old_cards_still_read(small_ride_dataset, tmp_path):
+    out = shutil.copytree(small_ride_dataset, tmp_path / "d")  # a 3-condition build (conftest.py); changed below
     data = read_dataset(out)
     card = data.card
     assert card["penalty_rule"] == penalty.penalty_rule()

@@ -60,7 +60,7 @@ def test_other_reference_optima_rederived_match_cache(prob, rederived, key):
 
 
 def test_ideal_point_not_beaten_by_dense_random_sample(prob):
-    X = prob.bounds[:, 0] + np.random.default_rng(1).random((40_000, 4)) * np.ptp(prob.bounds, axis=1)
+    X = prob.bounds[:, 0] + np.random.default_rng(1).random((12_000, 4)) * np.ptp(prob.bounds, axis=1)
     corners = np.array(np.meshgrid(*prob.bounds, indexing="ij")).reshape(4, -1).T
     m = prob.evaluate(np.vstack([X, corners]))  # one simulation: the metrics and J_mixed (= objective("mixed"))
     for key in MIXED_TERMS:

@@ -214,8 +214,9 @@ def _sampled_check(T, dt, blocks, seed, max_rel_err):
 def test_closed_form_matches_a_long_sampled_road():
     """(c) A sampled ISO 8608 road (class C, 25 m/s, Brownian profile) through the exact sampled simulator with
     the exact Wk weighting: mean squares within 4 standard errors (batch means) of the closed form. 65 s at
-    0.5 ms; the first 5 s are dropped."""
-    _sampled_check(T=65.0, dt=5e-4, blocks=20, seed=7, max_rel_err=0.15)
+    1 ms (the first-order hold is exact for this piecewise-linear road at any step; the slow case runs 0.25 ms);
+    the first 5 s are dropped."""
+    _sampled_check(T=65.0, dt=1e-3, blocks=20, seed=7, max_rel_err=0.15)
 
 
 @pytest.mark.slow
