@@ -1,6 +1,6 @@
 """Time of the reference solver (version 3) against version 1 (``method="legacy"``) in the same run, one core.
 
-    python experiments/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy]
+    python experiments/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy] [--constrained-only]
 
 For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, with
 both solvers, and prints CPU seconds (``time.process_time``, one thread), the optimum values and their relative
@@ -8,6 +8,10 @@ differences, then the median time of version 3 over the step conditions. Conditi
 driver masses from 50 to 110 kg, the bump, and the ISO 8608 C road at 20 m/s (seed 1), where version 1 misses
 the CF basin. Version 1 on the roads takes minutes; ``--skip-legacy-roads`` leaves it out there,
 ``--skip-legacy`` everywhere.
+
+Then the constrained solver (version 2: a 9^4 grid) on the ride problem's ``AW_seat`` at four conditions and on
+the robust problem's default, each against version 1's 11^4 grid in the same run (``grid=11``; the feasibility
+margin is in both), with the optima's relative difference. ``--constrained-only`` runs just that part.
 """
 
 from __future__ import annotations
@@ -54,7 +58,35 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="step at m = 80 only")
     ap.add_argument("--skip-legacy-roads", action="store_true", help="no version 1 on the bump and ISO road")
     ap.add_argument("--skip-legacy", action="store_true", help="no version 1 at all")
+    ap.add_argument("--constrained-only", action="store_true", help="only the constrained (ride, robust) part")
     args = ap.parse_args()
+    if not args.constrained_only:
+        unconstrained(args)
+    constrained()
+
+
+def constrained() -> None:
+    """Constrained solver version 2 (9^4 grid) against version 1's 11^4 grid, CPU seconds in the same run."""
+    cases = [("ride m=65 C 25 m/s", "ride", dict(), "AW_seat"),
+             ("ride m=95 B 15 m/s", "ride", dict(m=95.0, road_class="B", speed=15.0), "AW_seat"),
+             ("ride m=50 A 35 m/s", "ride", dict(m=50.0, road_class="A", speed=35.0), "AW_seat"),
+             ("ride m=110 C 10 m/s", "ride", dict(m=110.0, road_class="C", speed=10.0), "AW_seat"),
+             ("robust (21 masses)", "robust", dict(), "AW_seat_mean")]
+    qcar_gym.make_problem("ride").solve_reference("AW_seat")  # imports and first-call costs out of the timings
+    print(f"\n{'constrained':22} {'v2 CPU s':>9} {'11^4 CPU s':>10} {'speed-up':>8}  v2 optimum (v2/11^4 - 1)")
+    times = []
+    for label, name, kw, key in cases:
+        prob = qcar_gym.make_problem(name, **kw)
+        new, t_new = timed(prob.solve_reference, key)
+        old, t_old = timed(lambda: prob.solve_reference(key, grid=11))
+        print(f"{label:22} {t_new:9.2f} {t_old:10.2f} {t_old / t_new:8.1f}  {new.fun:.10g} ({new.fun / old.fun - 1:+.1e})",
+              flush=True)
+        if name == "ride":
+            times.append(t_new)
+    print(f"ride: {min(times):.2f}-{max(times):.2f} CPU s per condition (version 2)")
+
+
+def unconstrained(args) -> None:
     masses = (80,) if args.quick else (50, 57.5, 65, 72.5, 80, 87.5, 95, 102.5, 110)
     conditions = [(f"step m={m:g}", dict(m=float(m)), True, not args.skip_legacy) for m in masses]
     if not args.quick:

@@ -541,28 +541,37 @@ def _legacy_reference_minimum(
     return ReferenceResult(x=x, fun=fun, nfev=nfev, starts=polished)
 
 
-#: Version of :func:`constrained_reference_minimum` (part of the ride problem's fingerprint).
-CONSTRAINED_SOLVER_VERSION = 1
+#: Version of :func:`constrained_reference_minimum` (part of the ride problem's fingerprint). 2: a 9^4 grid (was
+#: 11^4: the same feasibility and optima, to 5e-12, at the 150 shipped and 240 random ride conditions) and answers
+#: feasible with a margin (:data:`FEASIBILITY_MARGIN`).
+CONSTRAINED_SOLVER_VERSION = 2
+
+#: Every constraint of a constrained reference optimum satisfies ``g <= -FEASIBILITY_MARGIN`` (the ride problem's
+#: ``g`` are relative: ``rms / limit - 1``). An optimum on a constraint's boundary then stays feasible when another
+#: CPU or BLAS build recomputes it (measured: +6e-15 on the boundary); the objective pays about 1e-12 relative.
+FEASIBILITY_MARGIN = 1e-12
 
 
 def constrained_reference_minimum(
     fg: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     bounds: np.ndarray,
     *,
-    grid: int = 11,
+    grid: int = 9,
     starts: int = 4,
     step: float = 1e-6,
     maxiter: int = 200,
 ) -> ReferenceResult:
     """Deterministic best FEASIBLE design of a smooth batched objective under smooth constraints in a box.
 
-    ``fg(X) -> (f (n,), g (n, k))``, ``g <= 0`` feasible. Method (no randomness): evaluate a full-factorial
-    ``grid**d`` grid in normalised coordinates; among its FEASIBLE points take the local minima (no worse than any
-    feasible neighbour, infeasible neighbours count as worse), best first; polish the best ``starts`` of them with
-    SLSQP (objective scaled by its start value, gradients by central differences of ``step`` in normalised
-    coordinates, each stencil one batched call of ``fg``). A polished point that ends outside the feasible set
-    by rounding (an active constraint met to ~1e-12) is pulled back along the segment to its feasible start by
-    bisection, so the answer is always feasible. The best polished point is the answer.
+    ``fg(X) -> (f (n,), g (n, k))``, ``g <= 0`` feasible; here "feasible" means ``g <= -FEASIBILITY_MARGIN``
+    (:data:`FEASIBILITY_MARGIN`, 1e-12), so that the answer stays feasible under another machine's rounding.
+    Method (no randomness): evaluate a full-factorial ``grid**d`` grid in normalised coordinates; among its FEASIBLE
+    points take the local minima (no worse than any feasible neighbour, infeasible neighbours count as worse), best
+    first; polish the best ``starts`` of them with SLSQP (objective scaled by its start value, gradients by central
+    differences of ``step`` in normalised coordinates, each stencil one batched call of ``fg``). A polished point
+    that ends outside the feasible set by rounding (an active constraint met to ~1e-12) is pulled back along the
+    segment to its feasible start by bisection, so the answer is always feasible. The best polished point is the
+    answer.
 
     Raises ``ValueError`` when no grid point is feasible.
     """
@@ -578,7 +587,8 @@ def constrained_reference_minimum(
     F, Gc = fg(to_x(U))
     F, Gc = np.asarray(F, dtype=float), np.asarray(Gc, dtype=float).reshape(U.shape[0], -1)
     nfev = U.shape[0]
-    feasible = (Gc <= 0).all(axis=1)
+    margin = FEASIBILITY_MARGIN
+    feasible = (Gc <= -margin).all(axis=1)
     if not feasible.any():
         raise ValueError(f"no feasible design on the {grid}^{d} grid of the box {bounds.tolist()}: every design "
                          f"violates a constraint (least total violation {float(np.maximum(Gc, 0).sum(1).min())!r})")
@@ -610,21 +620,21 @@ def constrained_reference_minimum(
         res = _minimize(
             lambda u: stencil(u)[0] / scale, u0, jac=lambda u: stencil(u)[1] / scale, method="SLSQP",
             bounds=[(0.0, 1.0)] * d,
-            constraints=[{"type": "ineq", "fun": lambda u: -stencil(u)[2], "jac": lambda u: -stencil(u)[3]}],
+            constraints=[{"type": "ineq", "fun": lambda u: -stencil(u)[2] - margin, "jac": lambda u: -stencil(u)[3]}],
             options=dict(ftol=1e-15, maxiter=maxiter),
         )
         u = np.clip(res.x, 0.0, 1.0)
         f, g = fg(to_x(u)[None])
         nfev += 1
         fu, gu = float(np.asarray(f)[0]), np.asarray(g, dtype=float).ravel()
-        if not (gu <= 0).all():
+        if not (gu <= -margin).all():
             # bisection on the segment u0 (feasible) -> u: keep the feasible end
             a, b = 0.0, 1.0
             for _ in range(60):
                 mid = 0.5 * (a + b)
                 fm, gm = fg(to_x(u0 + mid * (u - u0))[None])
                 nfev += 1
-                if (np.asarray(gm) <= 0).all():
+                if (np.asarray(gm) <= -margin).all():
                     a = mid
                 else:
                     b = mid

@@ -10,6 +10,7 @@ import qcar_gym
 from qcar_gym.iso2631 import wk_response
 from qcar_gym.model import IP, IS, IT, IU, state_space
 from qcar_gym.params import make_params
+from qcar_gym.reference import FEASIBILITY_MARGIN
 from qcar_gym.roads import ISO8608_GD0
 from qcar_gym.simulate import simulate
 from qcar_gym.stationary import lyapunov_metrics, road_velocity_density, stationary_metrics
@@ -256,6 +257,27 @@ def test_reference_is_feasible_and_not_beaten_by_dense_feasible_sampling(prob):
     assert sampled <= best.fun * 1.01  # the sample comes close: the comparison is meaningful
     # the optimum sits on the rattle constraint (unconstrained, softer is better for comfort)
     assert g["rattle"][ok].min() < 0 and abs(prob.constraints(best.x)["rattle"][0]) < 1e-9
+    # ... inside by the solver's margin, so another machine's rounding cannot make it infeasible
+    assert (prob.constraint_function()(best.x) <= -FEASIBILITY_MARGIN).all()
+
+
+@pytest.mark.slow  # 12 conditions x (an 11^4 and a 9^4 solve): ~12 CPU-s
+def test_reference_grid_of_9_agrees_with_a_grid_of_11():
+    """The solver's 9^4 grid against a finer 11^4 one (version 1's): the same feasibility and optimum to 1e-9."""
+    space = qcar_gym.condition_space("ride")
+    conds = space.sample(np.random.default_rng(909), 12)
+    for i, key in zip(range(12), ["AW_seat", "SD_rms", "AW_head", "HA_rms"] * 3):
+        p = qcar_gym.make_problem("ride", **space.row(conds, i))
+        got = {}
+        for grid in (9, 11):
+            try:
+                got[grid] = p.solve_reference(key, grid=grid).fun
+            except ValueError as err:
+                assert "no feasible design" in str(err)
+                got[grid] = None
+        assert (got[9] is None) == (got[11] is None), (space.row(conds, i), key)
+        if got[9] is not None:
+            assert got[9] == pytest.approx(got[11], rel=1e-9), (space.row(conds, i), key)
 
 
 def test_reference_local_polish_cannot_improve(prob):

@@ -25,7 +25,7 @@ def test_registered():
 def test_gauss_legendre_mean_matches_dense_simpson(designs):
     prob = qcar_gym.make_problem("robust")
     e = prob.evaluate(designs)
-    M = np.linspace(50.0, 110.0, 2001)
+    M = np.linspace(50.0, 110.0, 401)  # Simpson's own error here: 6e-12 relative (against 2 001 masses)
     pm = prob.per_mass(designs, M)
     for k in prob._base_metrics:
         dense = simpson(pm[k], x=M, axis=1) / 60.0
