@@ -107,7 +107,12 @@ def test_shipped_ride_dataset_is_its_documented_grid_and_optimal():
     assert sorted(set(d.columns["speed"])) == [10.0, 15.0, 20.0, 25.0, 30.0, 35.0]
     prob = qcar_gym.make_problem("ride")
     b = prob.bounds
-    X = b[:, 0] + np.random.default_rng(0).random((3000, 4)) * (b[:, 1] - b[:, 0])
+    # each coordinate on its lower face, its upper face or uniform inside (1/3 each: optima sit on faces). Measured:
+    # the best feasible sample is within 0.3-9 % of each row's optimum (3 000 uniform designs: 12-18 %, and none
+    # feasible at one feasible row)
+    rng = np.random.default_rng(0)
+    U, pick = rng.random((1500, 4)), rng.integers(0, 3, (1500, 4))
+    X = b[:, 0] + np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U)) * (b[:, 1] - b[:, 0])
     rows = list(range(0, 150, 13))
     n = len(X)
     XX = np.tile(X, (len(rows), 1))

@@ -174,13 +174,19 @@ def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_samp
     # the anchors are the constrained reference optima of each objective
     assert a.min() == pytest.approx(ride.reference(pair[0]).fun, rel=1e-9)
     assert b.min() == pytest.approx(ride.reference(pair[1]).fun, rel=1e-9)
+    # each coordinate on its lower face, its upper face or uniform inside (1/3 each: the front's designs sit on
+    # faces); 20 000 designs, about 3 500 of them feasible (50 000 uniform ones hold about 2 200)
     rng = np.random.default_rng(2024)
+    U, pick = rng.random((20000, 4)), rng.integers(0, 3, (20000, 4))
+    U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
     lo, hi = ride.bounds.T
-    X = lo + rng.random((50000, 4)) * (hi - lo)
+    X = lo + U * (hi - lo)
     ok = (ride.constraint_function()(X) <= 0).all(axis=1)
     M = ride.evaluate(X[ok])
     Sa, Sb = M[pair[0]], M[pair[1]]
-    assert ok.sum() > 1000
+    assert ok.sum() > 2000
+    # the sample comes within 2.5 % of every front point (the comparison is not vacuous)
+    assert max(np.min(np.maximum(Sa / fa - 1, Sb / fb - 1)) for fa, fb in front.F) < 0.025
     for ai, bi in front.F:
         assert not np.any((Sb <= bi) & (Sa < ai * (1 - 1e-9))), (ai, bi)
         assert not np.any((Sa <= ai) & (Sb < bi * (1 - 1e-9))), (ai, bi)
