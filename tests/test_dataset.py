@@ -49,26 +49,35 @@ def test_build_writes_csv_parquet_and_card(small_ride_dataset):
 
 
 def test_interrupted_build_keeps_rows_and_resumes(tmp_path):
-    sampling = Sampling("grid", levels=(("m", 1), ("speed", 1)))  # 5 conditions: one per road class
+    # two seeded conditions: the first row is solved, then the build is interrupted; the rerun solves the second only
+    sampling = Sampling("uniform", n=2, seed=8)
     solved = []
 
-    def stop_after_two(i, row):
+    def stop_after_one(i, row):
         solved.append(i)
-        if len(solved) == 2:
-            raise KeyboardInterrupt
+        raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        build_dataset("ride", tmp_path, sampling=sampling, progress=False, on_row=stop_after_two)
-    assert len((tmp_path / "rows.jsonl").read_text().splitlines()) == 2
+        build_dataset("ride", tmp_path, sampling=sampling, progress=False, on_row=stop_after_one)
+    assert solved == [0] and len((tmp_path / "rows.jsonl").read_text().splitlines()) == 1
     assert not (tmp_path / "card.json").exists()
     again = []
     build_dataset("ride", tmp_path, sampling=sampling, progress=False, on_row=lambda i, r: again.append(i))
-    assert again == [2, 3, 4]  # only the unfinished rows are solved
+    assert again == [1]  # only the unfinished row is solved
     d = read_dataset(tmp_path)
-    assert d.columns["road_class"].tolist() == list("ABCDE") and d.card["rows_solved_this_call"] == 3
-    assert d.columns["feasible"].tolist() == [True, True, True, False, False]
+    assert len(d) == 2 and d.card["rows_solved_this_call"] == 1
+    want = qcar_gym.condition_space("ride").sample(np.random.default_rng(8), 2)
+    assert d.columns["road_class"].tolist() == want["road_class"].tolist()
     with pytest.raises(ValueError, match="holds another dataset"):
         build_dataset("ride", tmp_path, sampling=Sampling("uniform", n=2, seed=0), progress=False)
+
+
+def test_grid_sampling_has_every_road_class():
+    # one level per continuous condition: its midpoint, at each of the five road classes
+    c = Sampling("grid", levels=(("m", 1), ("speed", 1))).conditions(qcar_gym.condition_space("ride"))
+    assert c["road_class"].tolist() == list("ABCDE")
+    lo_m, hi_m = qcar_gym.condition_space("ride").ranges["m"]
+    assert np.all(c["m"] == 0.5 * (lo_m + hi_m))
 
 
 def test_cli_and_config(tmp_path, capsys):

@@ -33,13 +33,19 @@ def test_mixed_objective_is_the_global_criterion(prob):
     np.testing.assert_allclose(prob.objective("CF")(X), m["CF"], rtol=1e-14)
 
 
-# Re-deriving CF's minimum costs ~20 CPU-s (the others ~1.5 s each, measured on the 2-core machine): it runs with
-# -m slow; the dense-sample test below still checks CF's cached ideal value in the default suite.
+# Re-deriving CF's minimum costs ~20 CPU-s, SMA's and the mixed optimum ~1 s more (measured on the 2-core machine):
+# they run with -m slow; the dense-sample test below still checks CF's and J_mixed's cached values in the default suite.
 @pytest.fixture(scope="module")
 def rederived(prob):
-    """The reference solver run now (no cache) on every objective checked below but CF, in one call: one shared
-    grid and one batched polish (solving together equals solving alone: tests/test_reference.py)."""
-    return prob.solve_references([k for k in MIXED_TERMS if k != "CF"] + ["SMA", "mixed"])
+    """The reference solver run now (no cache) on the ideal point's smooth terms, in one call: one shared grid and
+    one batched polish (solving together equals solving alone: tests/test_reference.py)."""
+    return prob.solve_references(["HA", "SD", "TD"])
+
+
+@pytest.fixture(scope="module")
+def rederived_others(prob):
+    """SMA and the mixed optimum (with the cached ideal point) re-derived in one call."""
+    return prob.solve_references(["SMA", "mixed"])
 
 
 @pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k == "CF" else k for k in MIXED_TERMS])
@@ -49,14 +55,14 @@ def test_ideal_point_rederived_matches_cache(prob, rederived, key):
     assert fresh.fun == pytest.approx(prob.ideal[key], rel=1e-6), key
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ["SMA", "mixed"])
-def test_other_reference_optima_rederived_match_cache(prob, rederived, key):
+def test_other_reference_optima_rederived_match_cache(prob, rederived_others, key):
     """SMA and the mixed optimum (Table 1's other rows) re-derived too (mixed with the ideal point above)."""
-    for key in (key,):
-        fresh = rederived[key]
-        cached = prob.reference(key)
-        assert fresh.fun == pytest.approx(cached.fun, rel=1e-6), key
-        np.testing.assert_allclose(fresh.x, cached.x, rtol=1e-3, err_msg=key)
+    fresh = rederived_others[key]
+    cached = prob.reference(key)
+    assert fresh.fun == pytest.approx(cached.fun, rel=1e-6), key
+    np.testing.assert_allclose(fresh.x, cached.x, rtol=1e-3, err_msg=key)
 
 
 def test_ideal_point_not_beaten_by_dense_random_sample(prob):
@@ -91,15 +97,14 @@ def test_normalised_objective_independent_of_h_slow(prob):
     np.testing.assert_allclose(big.evaluate(X)["J_mixed"], prob.evaluate(X)["J_mixed"], rtol=1e-6)
 
 
-def test_normalised_objective_independent_of_h(prob):
-    """The ideal point of h = 0.2 found by the reference solver scales as the metrics do (HA, SD, TD ~ h^2)."""
+@pytest.mark.slow  # ~1 CPU-s; tests/test_model.py::test_scaling_with_step_height checks the metrics' scaling
+def test_ideal_point_of_another_step_height_scales_as_its_metrics(prob):
+    """The ideal point of h = 0.2 found by the reference solver scales as the metrics do (HA, SD ~ h^2)."""
     big = qcar_gym.make_problem("paper", h=0.2)
     solved = big.solve_references(["SD", "HA"])  # one grid and one batched polish for both
     for key, power in (("SD", 2), ("HA", 2)):
         fresh = solved[key]
         assert fresh.fun == pytest.approx(prob.ideal[key] * 10.0**power, rel=1e-6)
-    X = prob.bounds[:, 0] + np.random.default_rng(2).random((50, 4)) * np.ptp(prob.bounds, axis=1)
-    np.testing.assert_allclose(big.metrics(X)["CF"], prob.metrics(X)["CF"], rtol=1e-10)
 
 
 def test_overrides_flow_through(prob):

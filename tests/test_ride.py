@@ -212,6 +212,7 @@ def _sampled_check(T, dt, blocks, seed, max_rel_err):
         assert (err < max_rel_err * est).all(), (k, err / est)  # the check has teeth
 
 
+@pytest.mark.slow  # ~1 CPU-s; the default suite checks the closed form against the frequency-domain integral above
 def test_closed_form_matches_a_long_sampled_road():
     """(c) A sampled ISO 8608 road (class C, 25 m/s, Brownian profile) through the exact sampled simulator with
     the exact Wk weighting: mean squares within 4 standard errors (batch means) of the closed form. 65 s at
