@@ -6,7 +6,6 @@ import dataclasses
 import numbers
 
 import numpy as np
-from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from .base import Optimizer
 from .box import unit_to_box
@@ -121,6 +120,8 @@ class DifferentialEvolution(Optimizer):
             seen.update(zip(keys, values))
             G = np.stack([v[1] for v in values])
             return G[0] if np.ndim(U_T) == 1 else G.T
+
+        from scipy.optimize import NonlinearConstraint, differential_evolution  # lazily: 0.5 s of every import
 
         constraints = ()
         if objective.constrained:

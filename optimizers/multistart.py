@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.optimize import minimize as scipy_minimize
 
 from .base import Optimizer
 from .box import unit_to_box
@@ -59,6 +58,8 @@ class Multistart(Optimizer):
     Options = MultistartOptions
 
     def run(self, objective) -> str | None:
+        from scipy.optimize import minimize as scipy_minimize  # lazily: 0.5 s of every import of the package
+
         d = self.dim
         unit_bounds = [(0.0, 1.0)] * d
         self.starts = 0

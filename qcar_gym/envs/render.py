@@ -60,7 +60,8 @@ def design_frame(problem, x: np.ndarray, value: float | None = None, objective: 
     design = ", ".join(f"{n}={v:.4g} {u}" for n, v, u in zip(DESIGN_NAMES, x, DESIGN_UNITS))
     title = design if value is None else f"{design}\n{objective or 'J'} = {value:.4g}"
     fig.suptitle(title, fontsize=8)
-    fig.tight_layout()
+    # fixed margins for the fixed frame size: tight_layout would cost half the frame's time
+    fig.subplots_adjust(left=0.14, right=0.975, bottom=0.13, top=0.86, hspace=0.1)
     return _pixels(canvas)
 
 
