@@ -7,14 +7,15 @@ import pytest
 
 import optimizers
 from optimizers.budget import BudgetedObjective, BudgetExhausted, OutsideBoxError
+from rl_fast import rl_fast
 
 NAMES = optimizers.available()
-#: Small, fast settings per method for the generic property tests (the defaults are tested below).
-FAST = {"rl": {"n_envs": 8, "n_steps": 4}}
 
 
-def fast(name):
-    return dict(FAST.get(name, {}))
+def fast(name, budget):
+    """Small, fast settings per method for the generic property tests (the defaults are tested below): ``rl``
+    trains whole one-step rollouts of a prime number of envs (tests/rl_fast.py), every other method its defaults."""
+    return rl_fast(budget) if name == "rl" else {}
 
 
 #: A box with mixed scales and signs, so mapping bugs show.
@@ -49,11 +50,12 @@ def test_available_lists_the_five_methods():
     assert list(NAMES) == sorted(NAMES)
 
 
-@pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize("budget", [1, 37, 203])
+# rl: budget 1 (no training) and 203 (three updates of 61 and a final batch of 20); 37 adds nothing the other
+# methods' 37 and rl's two budgets do not check
+@pytest.mark.parametrize("name, budget", [(n, b) for b in (1, 37, 203) for n in NAMES if (n, b) != ("rl", 37)])
 def test_budget_respected_exactly_and_inside_box(name, budget):
     f = Recorder(BOX)
-    res = optimizers.minimize(name, f, BOX, budget=budget, seed=3, **fast(name))
+    res = optimizers.minimize(name, f, BOX, budget=budget, seed=3, **fast(name, budget))
     seen = f.X
     assert seen.shape[0] == res.nfev == len(res.history) == budget
     assert np.all(seen >= BOX[:, 0]) and np.all(seen <= BOX[:, 1])
@@ -67,12 +69,12 @@ def test_budget_respected_exactly_and_inside_box(name, budget):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_same_seed_same_history_and_generator_seed(name):
-    runs = [optimizers.minimize(name, sphere, SPHERE_BOX, budget=120, seed=s, **fast(name))
-            for s in (7, 7, np.random.default_rng(7), 8)]
-    for r in runs[1:3]:
-        np.testing.assert_array_equal(r.history.X, runs[0].history.X)
-        np.testing.assert_array_equal(r.history.f, runs[0].history.f)
-    assert not np.array_equal(runs[3].history.X, runs[0].history.X)
+    # two separate runs, seeded with the int 7 and with a fresh Generator of seed 7, must agree; seed 8 must not
+    runs = [optimizers.minimize(name, sphere, SPHERE_BOX, budget=120, seed=s, **fast(name, 120))
+            for s in (7, np.random.default_rng(7), 8)]
+    np.testing.assert_array_equal(runs[1].history.X, runs[0].history.X)
+    np.testing.assert_array_equal(runs[1].history.f, runs[0].history.f)
+    assert not np.array_equal(runs[2].history.X, runs[0].history.X)
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -82,10 +84,10 @@ def test_no_global_random_state_used(name):
     import torch
 
     state = np.random.get_state()
-    a = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
+    a = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name, 60))
     np.random.seed(12345)  # a different global state must not change the run
     before = (np.random.get_state()[1].copy(), random.getstate(), torch.get_rng_state().clone())
-    b = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name))
+    b = optimizers.minimize(name, sphere, SPHERE_BOX, budget=60, seed=1, **fast(name, 60))
     np.testing.assert_array_equal(a.history.X, b.history.X)
     # ... and the run leaves the caller's global states as they were
     np.testing.assert_array_equal(np.random.get_state()[1], before[0])
@@ -99,7 +101,7 @@ def test_runs_in_threads_of_one_process_match_sequential_runs():
     from concurrent.futures import ThreadPoolExecutor
 
     def run(name, seed):
-        return optimizers.minimize(name, sphere, SPHERE_BOX, budget=80, seed=seed, **fast(name)).history.X
+        return optimizers.minimize(name, sphere, SPHERE_BOX, budget=80, seed=seed, **fast(name, 80)).history.X
 
     jobs = [("rl", 1), ("rl", 2), ("cmaes", 3), ("ga", 4)]
     sequential = [run(*job) for job in jobs]
@@ -120,9 +122,11 @@ def random_floor():
     return _median_best("random", 1000, range(5))
 
 
-@pytest.mark.parametrize("name", ["cmaes", "de"])
-def test_sphere_clear_improvement_over_random(name, random_floor):
-    assert _median_best(name, 1000, range(3)) < 0.05 * random_floor
+# cmaes at 300 evaluations (median best about 2e-4) against random search's floor at 1 000: a stronger claim than
+# at the same budget, and 40 % of pycma's per-generation cost; de at 1 000 (median about 8e-3)
+@pytest.mark.parametrize("name, budget", [("cmaes", 300), ("de", 1000)])
+def test_sphere_clear_improvement_over_random(name, budget, random_floor):
+    assert _median_best(name, budget, range(3)) < 0.05 * random_floor
 
 
 @pytest.fixture(scope="module")
@@ -154,9 +158,10 @@ def test_rl_policy_improves_during_training(rl_sphere_runs):
 
 
 def test_rl_sac_option_respects_budget_and_seed():
-    runs = [optimizers.minimize("rl", sphere, SPHERE_BOX, budget=45, seed=2, algo="sac", n_envs=4)
+    # 8 envs, budget 21: two training steps (the second after learning_starts = 8: 4 gradient steps), 5 final
+    runs = [optimizers.minimize("rl", sphere, SPHERE_BOX, budget=21, seed=2, algo="sac", n_envs=8)
             for _ in range(2)]
-    assert runs[0].nfev == 45
+    assert runs[0].nfev == 21
     np.testing.assert_array_equal(runs[0].history.X, runs[1].history.X)
 
 
@@ -247,7 +252,8 @@ def paper():
     return prob.objective("mixed"), prob.bounds, prob.reference("mixed").fun
 
 
-@pytest.mark.parametrize("name, budget, opts", [("cmaes", 1000, {}), ("de", 3000, {"popsize": 3})])
+# cmaes at 600 evaluations: 9e-8 (seeds 0-4: at most 9e-8); de popsize 3 at 2 000: 7e-9 (seeds 0-4: at most 1e-7)
+@pytest.mark.parametrize("name, budget, opts", [("cmaes", 600, {}), ("de", 2000, {"popsize": 3})])
 def test_reaches_paper_reference_optimum(paper, name, budget, opts):
     f, bounds, ref = paper
     res = optimizers.minimize(name, f, bounds, budget=budget, seed=0, **opts)
@@ -277,19 +283,34 @@ def test_rl_plan_spends_the_budget_exactly(budget, algo):
         assert 2 <= plan.n_envs <= 16 and plan.final <= per  # the rest is less than one more batch (+1)
 
 
-def test_rl_learns_on_the_paper_objective(paper):
+def _check_rl_learns_on_the_paper_objective(paper, **opts):
     from optimizers.rl import RLOptions, plan_budget
 
     f, bounds, _ = paper
-    res = optimizers.minimize("rl", f, bounds, budget=300, seed=0)
+    res = optimizers.minimize("rl", f, bounds, budget=300, seed=0, **opts)
     rnd = np.median([optimizers.minimize("random", f, bounds, budget=300, seed=s).fun for s in range(5)])
     assert res.fun < 0.5 * rnd
     # ... and the policy itself improves: its last training batch against its first (the sampled actions)
-    plan = plan_budget(300, RLOptions())
+    plan = plan_budget(300, RLOptions(**opts))
     batch = plan.n_envs * plan.n_steps
     h = res.history.f
     assert res.nfev == 300 and plan.train >= 4 * batch
     assert np.median(h[plan.train - batch:plan.train]) < 0.2 * np.median(h[:batch])
+
+
+def test_rl_learns_on_the_paper_objective(paper):
+    # 23 envs, one step each (13 updates of 10 full-batch gradient steps, tests/rl_fast.py) learn about as well as
+    # the defaults' 18 updates of 40 minibatch steps at a fifth of the cost: seeds 0-3 end at 0.16-0.17 of random
+    # search's median (defaults: the same) with the last batch's median at 0.016-0.096 of the first's (seed 0:
+    # 0.033; defaults 0.009-0.027)
+    _check_rl_learns_on_the_paper_objective(paper, n_envs=23, n_steps=1)
+
+
+# The default options (16 envs, n_steps from the budget: 18 updates of 40 gradient steps, ~3.3 CPU-s); the same
+# method, budget and checks run in the default suite with other rollout sizes: test_rl_learns_on_the_paper_objective
+@pytest.mark.slow
+def test_rl_learns_on_the_paper_objective_with_default_options(paper):
+    _check_rl_learns_on_the_paper_objective(paper)
 
 
 # The env as an objective -------------------------------------------------------------------------------
@@ -314,8 +335,9 @@ def test_env_objective_matches_the_problem():
 
 @pytest.mark.parametrize("name", NAMES)
 def test_every_method_runs_on_the_env(name):
-    res = optimizers.minimize(name, *optimizers.env_objective(ENV_ID), budget=40, seed=0, **fast(name))
-    assert res.nfev == 40 and np.all(np.abs(res.history.X) <= 1.0)
+    # budget 20: the single env evaluates one design per step (~2 ms each); rl trains one rollout of 19 envs
+    res = optimizers.minimize(name, *optimizers.env_objective(ENV_ID), budget=20, seed=0, **fast(name, 20))
+    assert res.nfev == 20 and np.all(np.abs(res.history.X) <= 1.0)
 
 
 def test_env_objective_rejects_multi_step_envs_and_stray_kwargs():
@@ -403,7 +425,7 @@ def test_rl_run_leaves_no_sb3_folder_in_the_temp_dir(tmp_path, monkeypatch):
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     assert tempfile.gettempdir() == str(tmp_path)
-    optimizers.minimize("rl", sphere, SPHERE_BOX, budget=40, seed=0, n_envs=8, n_steps=2)
+    optimizers.minimize("rl", sphere, SPHERE_BOX, budget=40, seed=0, **rl_fast(40))  # one update: SB3's learn runs
     assert not [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")]
 
 
@@ -452,13 +474,21 @@ def test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget():
 @pytest.mark.parametrize("strategy", ["ipop", "bipop"])
 def test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget(strategy, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    # A flat objective: pycma stops every run after its first generation (flat fitness), so 500 evaluations hold
+    # many runs and restart decisions (ipop: populations 6 .. 192, six runs, the seventh cut; bipop: about twenty
+    # runs, five of them large: 6 .. 96) for a sixth of the CPU of 2 500 on Rastrigin (three or four runs). The
+    # populations depend on the rules and the seed only; test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget
+    # (slow) runs the restarts on Rastrigin.
+    def flat(X):
+        return np.ones(len(X))
+
     sizes = []
-    kw = dict(budget=2500, seed=1, restarts=9, restart_strategy=strategy)
-    res = optimizers.minimize("cmaes", rastrigin, RASTRIGIN_BOX, callback=lambda p: sizes.append(p.batch_f.size),
-                              **kw)
-    again = optimizers.minimize("cmaes", rastrigin, RASTRIGIN_BOX, **kw)
+    budget = 500
+    kw = dict(budget=budget, seed=1, restarts=9, restart_strategy=strategy)
+    res = optimizers.minimize("cmaes", flat, RASTRIGIN_BOX, callback=lambda p: sizes.append(p.batch_f.size), **kw)
+    again = optimizers.minimize("cmaes", flat, RASTRIGIN_BOX, **kw)
     np.testing.assert_array_equal(res.history.X, again.history.X)
-    assert res.nfev == 2500 and sum(sizes) == 2500
+    assert res.nfev == budget and sum(sizes) == budget
     assert list(tmp_path.iterdir()) == []  # pycma wrote nothing
     runs = [s for i, s in enumerate(sizes[:-1]) if i == 0 or s != sizes[i - 1]]  # population of each run
     lam0 = 4 + int(3 * np.log(2))  # pycma's default for d = 2
