@@ -12,12 +12,12 @@ import pytest
 
 import optimizers
 from optimizers.feasibility import deb_order, deb_scalar, total_violation
+from rl_fast import rl_fast
 
 NAMES = optimizers.available()
 BOX = np.array([[-3.0, 3.0], [-3.0, 3.0]])
 X_STAR = np.array([0.5, 0.5])
 F_STAR = 0.5
-FAST = {"rl": {"n_envs": 8, "n_steps": 4}}
 
 
 def f(X):
@@ -33,9 +33,11 @@ def g_never(X):
     return np.stack([0.5 + X[:, 0] ** 2, X[:, 1] - 10.0], axis=1)
 
 
-def run(name, budget, seed, constraints=g, **opts):
+def run(name, budget, seed, constraints=g, fast=True, **opts):
+    """``rl`` gets the cheap one-step prime rollouts of tests/rl_fast.py unless ``fast=False``."""
+    fast_opts = rl_fast(budget) if name == "rl" and fast else {}
     return optimizers.minimize(name, f, BOX, budget=budget, seed=seed, constraints=constraints,
-                               **{**FAST.get(name, {}), **opts})
+                               **{**fast_opts, **opts})
 
 
 # Each method finds a feasible design near the known optimum -------------------------------------------------
@@ -66,16 +68,23 @@ def test_ga_with_deb_rule_beats_random_search_on_the_constrained_problem():
     assert max(r.fun for r in ga) - F_STAR < 0.6
 
 
-@pytest.mark.parametrize("name, f_tol", [("ga", 0.5), ("rl", 1.5)])
-def test_deb_selection_drives_the_search_into_a_small_feasible_set(name, f_tol):
+# rl with 37 envs of one step (10 updates of 10 full-batch gradient steps, tests/rl_fast.py; ~0.5 CPU-s): seeds
+# 0-4 end with 70-79 % feasible in the last 100 evaluations against 25-33 % in the first 100, 0.16-0.79 above f*
+# (the defaults, 24 updates of 40 steps, 4 CPU-s: 76-87 % against 36-47 %, 0.09-1.25 above f*); the defaults
+# run with -m slow (rl-defaults), covered in the default suite by the same method, budget and checks (rl)
+@pytest.mark.parametrize("name, f_tol, opts", [
+    pytest.param("ga", 0.5, {"preset": "goldberg", "p_mutation": 0.0333, "elitism": 2}, id="ga"),
+    pytest.param("rl", 1.5, {"n_envs": 37, "n_steps": 1}, id="rl"),
+    pytest.param("rl", 1.5, {}, id="rl-defaults", marks=pytest.mark.slow),
+])
+def test_deb_selection_drives_the_search_into_a_small_feasible_set(name, f_tol, opts):
     # Tight feasible set x0 + x1 <= -4 (5.6 % of the box), optimum (-2, -2) with f* = 18. A method selecting by
     # Deb's rule must evaluate far more feasible designs late in the run than early, and end near x*.
     def g_tight(X):
         return (X[:, 0] + X[:, 1] + 4.0)[:, None]
 
     # the GA's settings are pinned (P_m 0.0333, Goldberg's old preset value): this checks Deb's selection, not a preset
-    opts = {"preset": "goldberg", "p_mutation": 0.0333, "elitism": 2} if name == "ga" else {}
-    res = run(name, 400, 0, constraints=g_tight, **opts)
+    res = run(name, 400, 0, constraints=g_tight, fast=False, **opts)
     feasible = res.history.violation == 0.0
     assert res.feasible and res.nfev == 400
     assert feasible[-100:].mean() > 0.6 and feasible[-100:].mean() > feasible[:100].mean() + 0.3
@@ -219,9 +228,11 @@ def test_deb_order_and_scalar_agree_with_pairwise_tournament_rule():
 
 def test_cmaes_constraints_with_restarts_spend_the_budget_and_stay_on_the_optimum(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    # budget 700: the first run stops after 564 evaluations (pycma's tolfun), the restart (population 12) spends
+    # the rest
     for strategy in ("ipop", "bipop"):
-        res = run("cmaes", 1500, 0, restarts=3, restart_strategy=strategy)
-        assert res.nfev == 1500 and res.feasible
+        res = run("cmaes", 700, 0, restarts=3, restart_strategy=strategy)
+        assert res.nfev == 700 and res.feasible
         assert res.fun - F_STAR < 1e-4 and np.abs(res.x - X_STAR).max() < 1e-2
         assert "restart" in res.message or res.message == "budget exhausted"
     assert list(tmp_path.iterdir()) == []  # pycma and its augmented Lagrangian wrote nothing
