@@ -37,7 +37,7 @@ PEERS = [
     pytest.param("multistart", {}, id="multistart-lbfgsb"),
     pytest.param("multistart", {"local": "Nelder-Mead"}, id="multistart-nm"),
 ]
-BUDGET = 60
+BUDGET = 40  # every method beats its first batch by then (measured at seed 7: optuna:Random aside, as below)
 
 
 @pytest.mark.parametrize(("name", "options"), PEERS)
@@ -91,11 +91,27 @@ def test_nevergrad_recast_threads_end_when_budget_or_error_stops_the_run():
     assert threading.active_count() == before
 
 
-def test_ngopt_survives_its_metamodel_under_numpy_2_4():
-    """NGOpt on 4-D uses nevergrad's metamodel (float() of a 1-element array): guarded, it runs to the budget."""
-    box = np.array([[0.0, 1.0]] * 4)
-    res = optimizers.minimize("nevergrad:NGOpt", lambda X: ((X - 0.3) ** 2).sum(axis=1), box, budget=200, seed=1)
-    assert res.nfev == 200 and res.fun < 1e-6  # a quadratic: the metamodel's proposals find its minimum
+def test_nevergrad_metamodel_runs_under_numpy_2_4(monkeypatch):
+    """nevergrad's metamodel calls float() on a 1-element array (numpy >= 2.4 refuses it): guarded, it runs.
+
+    ``nevergrad:MetaModel`` fits its quadratic surrogate (and calls that float()) from about 30 evaluations on
+    a 1-D box; NGOpt on these small boxes picks Cobyla and never reaches the metamodel (checked: no call at
+    budgets 60-200 on 4-D), so the guard is exercised through MetaModel itself, and seen to be called.
+    """
+    optimizers.get_optimizer("nevergrad:MetaModel")  # imports nevergrad and installs the guard
+    from nevergrad.optimization import metamodel
+
+    guard = metamodel.float
+    assert guard(np.array([0.25])) == 0.25 and guard(np.float64(2.0)) == 2.0  # what numpy < 2.4's float() did
+    if tuple(int(p) for p in np.__version__.split(".")[:2]) >= (2, 4):
+        with pytest.raises(TypeError):
+            float(np.array([0.25]))  # the builtin the guard replaces in that module only
+    calls = []
+    monkeypatch.setattr(metamodel, "float", lambda v: calls.append(np.shape(v)) or guard(v))
+    res = optimizers.minimize("nevergrad:MetaModel", lambda X: ((X - 0.3) ** 2).sum(axis=1), np.array([[0.0, 1.0]]),
+                              budget=32, seed=1)
+    assert calls and (1,) in calls  # the metamodel ran, on 1-element arrays
+    assert res.nfev == 32 and res.fun < 1e-9  # a quadratic: the quadratic surrogate's proposal is its minimum
 
 
 def test_peer_names_and_errors():
@@ -218,9 +234,9 @@ def test_multistart_restarts_and_finds_the_cf_optimum():
     import qcar_gym
 
     prob = qcar_gym.make_problem("paper")
-    res = optimizers.minimize("multistart", prob.objective("CF"), prob.bounds, budget=1500, seed=0)
+    res = optimizers.minimize("multistart", prob.objective("CF"), prob.bounds, budget=500, seed=0)  # 2 starts
     ref = prob.reference("CF").fun
-    assert res.nfev == 1500
+    assert res.nfev == 500
     assert (res.fun - ref) / ref < 1e-6
 
 
