@@ -70,10 +70,12 @@ def test_gymnasium_checker_accepts_rgb_array_env():
 # ---- SB3 from the env id (it passes render_mode="rgb_array") --------------------------------------------------
 def test_sb3_ppo_and_sac_from_the_env_id(one_torch_thread):
     sb3 = pytest.importorskip("stable_baselines3")
-    ppo = sb3.PPO("MlpPolicy", ENV_ID, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
-    ppo.learn(total_timesteps=128)
-    sac = sb3.SAC("MlpPolicy", ENV_ID, learning_starts=16, batch_size=16, seed=0, device="cpu")
-    sac.learn(total_timesteps=32)
+    # one PPO rollout of 16 steps (one epoch of two minibatches); SAC: 4 gradient steps after 8 random ones
+    ppo = sb3.PPO("MlpPolicy", ENV_ID, n_steps=16, batch_size=8, n_epochs=1, seed=0, device="cpu")
+    ppo.learn(total_timesteps=16)
+    sac = sb3.SAC("MlpPolicy", ENV_ID, learning_starts=8, batch_size=8, seed=0, device="cpu")
+    sac.learn(total_timesteps=12)
+    assert ppo.num_timesteps == 16 and sac.num_timesteps == 12
     for model in (ppo, sac):
         action, _ = model.predict(np.ones(12, np.float32), deterministic=True)
         assert action.shape == (4,) and np.all(np.abs(action) <= 1.0)
@@ -94,8 +96,10 @@ def test_sb3_make_vec_env_from_the_env_id(vec_cls, start_method, one_torch_threa
     env_id = "qcar_gym:" + ENV_ID if start_method == "forkserver" else ENV_ID
     venv = make_vec_env(env_id, n_envs=2, seed=0, vec_env_cls=getattr(vec_env, vec_cls), vec_env_kwargs=kwargs)
     try:
-        model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
-        model.learn(total_timesteps=256)
+        # one rollout of 2 envs x 8 steps through the vec env, one epoch
+        model = sb3.PPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0, device="cpu")
+        model.learn(total_timesteps=16)
+        assert model.num_timesteps == 16
         obs = venv.reset()
         _, rewards, dones, infos = venv.step(np.full((2, 4), -1.0, np.float32))
         assert dones.all() and rewards[0] == pytest.approx(-infos[0]["J_mixed"], rel=1e-6)

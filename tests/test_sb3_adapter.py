@@ -113,8 +113,8 @@ def test_ppo_trains_on_the_adapter():
     venv = VecCheckNan(DesignVecEnv.from_problem(PAPER, objective="mixed", num_envs=8, seed=0), raise_exception=True)
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=32, n_epochs=2, policy_kwargs={"net_arch": [16, 16]},
                 seed=0, device="cpu")
-    model.learn(total_timesteps=256)
-    assert model.num_timesteps == 256
+    model.learn(total_timesteps=128)  # two rollouts of 8 envs x 8 steps, each followed by an update
+    assert model.num_timesteps == 128
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (8, 4) and np.isfinite(action).all()
     _, rewards, dones, _ = venv.step(np.clip(action, -1, 1))
@@ -200,16 +200,32 @@ print(-rewards[0], infos[0]["x"])  # 0.3409 at (2500, 131.59, 8000, 1470); the o
 '''
 
 
-def test_sb3_readme_example_runs(capsys):
+def _run_sb3_example(source, timesteps, capsys):
     namespace = {}
-    exec(compile(SB3_EXAMPLE, "<README SB3 example>", "exec"), namespace)
+    exec(compile(source, "<README SB3 example>", "exec"), namespace)
     rewards, infos = namespace["rewards"], namespace["infos"]
-    assert namespace["model"].num_timesteps == 2048
+    assert namespace["model"].num_timesteps == timesteps
     expected = PAPER.evaluate(np.stack([i["x"] for i in infos]))["J_mixed"]
     np.testing.assert_allclose(-rewards, expected.astype(np.float32), rtol=1e-6)
+    assert capsys.readouterr().out.count("\n") == 1
+    return rewards
+
+
+def test_sb3_readme_example_runs(capsys):
+    """The README's example with one PPO rollout (256 steps) instead of its 2 048: every line runs, the step's
+    rewards are minus the problem's own J_mixed of the designs it reports, and none beats the optimum."""
+    assert SB3_EXAMPLE.count("total_timesteps=2048") == 1
+    rewards = _run_sb3_example(SB3_EXAMPLE.replace("total_timesteps=2048", "total_timesteps=256"), 256, capsys)
+    assert np.all(-rewards >= np.float32(PAPER.reference("mixed").fun) * (1 - 1e-6))
+
+
+# the example as the README gives it (2 048 steps, 1.4 CPU-s): its stated outcome. The same lines run in the
+# default suite with one rollout: test_sb3_readme_example_runs
+@pytest.mark.slow
+def test_sb3_readme_example_reaches_what_the_readme_says(capsys):
+    rewards = _run_sb3_example(SB3_EXAMPLE, 2048, capsys)
     # the README says what to expect: within 10 % of the optimum 0.3214 (it prints 0.3409)
     assert -rewards[0] < 1.1 * PAPER.reference("mixed").fun
-    assert capsys.readouterr().out.count("\n") == 1
 
 
 def test_sb3_readme_example_is_the_one_in_readme():
