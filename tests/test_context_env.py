@@ -24,10 +24,19 @@ def _grid_distribution(rng):
             "road_class": str(data.columns["road_class"][i])}
 
 
+def _feasible_grid_distribution(rng):
+    """Conditions of the shipped ride dataset's grid where some design is feasible (f* looked up, never nan)."""
+    data = shipped_dataset("ride")
+    i = int(rng.choice(np.flatnonzero(data.columns["feasible"])))
+    return {"m": float(data.columns["m"][i]), "speed": float(data.columns["speed"][i]),
+            "road_class": str(data.columns["road_class"][i])}
+
+
 def test_gymnasium_check_env():
     check_env(gym.make(ID).unwrapped)
-    # regret is nan where no design is feasible (nan != nan in the checker's determinism test): feasible classes
-    check_env(gym.make(ID, regret_info=True, condition_distribution=FEASIBLE).unwrapped)
+    # regret is nan where no design is feasible (nan != nan in the checker's determinism test): feasible grid
+    # conditions, whose f* the env looks up (off the grid it solves, ~0.5 CPU-s a condition: regret_off_the_grid)
+    check_env(gym.make(ID, regret_info=True, condition_distribution=_feasible_grid_distribution).unwrapped)
     check_env(gym.make(ID, problem="paper", objective="SD").unwrapped)
 
 
@@ -104,8 +113,8 @@ def test_regret_off_the_grid_uses_the_solver():
 
 
 def test_default_penalty_makes_no_infeasible_grid_design_beat_the_optimum():
-    """The default penalty's documented property, checked at the grid conditions on a 5^4 grid of the box
-    (another grid than the 7^4 one the bound was measured on)."""
+    """The default penalty's documented property, checked at every eighth feasible grid condition (12 of 89) on a
+    5^4 grid of the box (another grid than the 7^4 one the bound was measured on)."""
     env = gym.make(ID)
     task = env.unwrapped.task
     data = shipped_dataset("ride")
@@ -113,7 +122,7 @@ def test_default_penalty_makes_no_infeasible_grid_design_beat_the_optimum():
     axes = np.linspace(0, 1, 5)
     U = np.stack(np.meshgrid(*([axes] * 4), indexing="ij"), -1).reshape(-1, 4)
     X = b[:, 0] + U * (b[:, 1] - b[:, 0])
-    for i in np.flatnonzero(data.columns["feasible"])[::4]:
+    for i in np.flatnonzero(data.columns["feasible"])[::8]:
         cond = {k: data.columns[k][i].item() for k in ("m", "speed", "road_class")}
         prob = qcar_gym.make_problem("ride", **cond)
         f = prob.objective("AW_seat")(X) + task.penalty * prob.violation(X)

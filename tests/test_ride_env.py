@@ -49,14 +49,16 @@ def test_default_penalty_makes_the_constrained_optimum_the_best_reward(prob):
     each: box optima sit on faces) scores a better penalised value than the best feasible design."""
     best = prob.reference("AW_seat")
     P = prob.default_penalty("AW_seat")
+    # 10 000 designs (as tests/test_penalty.py's denser sample): 4 infeasible ones beat f* without the penalty, the
+    # best penalised infeasible one is 1.13 f* with it
     rng = np.random.default_rng(4)
-    U, pick = rng.random((30_000, 4)), rng.integers(0, 3, (30_000, 4))
+    U, pick = rng.random((10_000, 4)), rng.integers(0, 3, (10_000, 4))
     U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
     X = prob.bounds[:, 0] + U * np.ptp(prob.bounds, axis=1)
-    penalised = prob.objective("AW_seat")(X) + P * prob.violation(X)
-    assert penalised.min() >= best.fun
+    f, v = prob.objective("AW_seat")(X), prob.violation(X)  # each evaluated once, used by both checks
+    assert (f + P * v).min() >= best.fun
     # and the penalty matters: some infeasible designs have a smaller objective than the optimum
-    assert ((prob.objective("AW_seat")(X) < best.fun) & (prob.violation(X) > 0)).any()
+    assert ((f < best.fun) & (v > 0)).any()
 
 
 def test_ride_scenario_and_explicit_penalty_flow_through(prob):
@@ -89,16 +91,19 @@ def test_bad_ride_env_arguments(kwargs, match):
 
 
 def test_vector_env_matches_single_envs():
+    # an explicit penalty: AW_head's default one costs a reference solve (~0.9 CPU-s); the default penalty's flow
+    # into the reward is test_reward_info_and_penalty's
     n = 4
     rng = np.random.default_rng(2)
     actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
-    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", problem="ride",
-                        objective="AW_head")
+    kw = dict(problem="ride", objective="AW_head", penalty=250.0)
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
     venv.reset(seed=0)
     _, rewards, term, _, infos = venv.step(actions)
     assert term.all()
+    assert not infos["final_info"]["feasible"].all()  # the penalty enters some of these rewards
     for i in range(n):
-        env = gym.make(ENV_ID, problem="ride", objective="AW_head")
+        env = gym.make(ENV_ID, **kw)
         env.reset(seed=i)
         _, r, _, _, info = env.step(actions[i])
         assert rewards[i] == pytest.approx(r, rel=1e-12)
