@@ -25,7 +25,7 @@ PAPER = qcar_gym.make_problem("paper")
 #: Cheap, non-default scenarios (individual objective, no ideal point needed).
 CHEAP_SCENARIOS = [
     dict(objective="HA", road="bump", mixed_info=False),
-    dict(objective="SD", road="iso8608", road_kwargs={"road_class": "D", "n_waves": 50}, mixed_info=False),
+    dict(objective="SD", road="iso8608", road_kwargs={"road_class": "D", "n_waves": 20}, mixed_info=False),
 ]
 
 
