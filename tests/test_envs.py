@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import warnings
 
 import gymnasium as gym
@@ -77,20 +74,15 @@ def test_registered_ids_are_the_declared_ones():
 
 
 def test_make_with_module_prefix_in_fresh_interpreter():
-    code = (
-        "import sys, gymnasium as gym, numpy as np\n"
-        "assert 'qcar_gym' not in sys.modules\n"
-        "env = gym.make('qcar_gym:qcar_gym/SeatSuspension-v0', objective='CF')\n"
-        "env.reset(seed=1)\n"
-        "_, r, term, trunc, info = env.step(np.zeros(4, np.float32))\n"
-        "print(repr(r), term, trunc)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False,
-                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
-    assert out.returncode == 0, out.stderr
-    r, term, trunc = out.stdout.split()
+    # a new process that has not imported qcar_gym (only optimizers, which does not) makes the env through the
+    # "qcar_gym:" prefix (tests/fresh_interpreter.py; the same child checks test_optimizers' light import)
+    from fresh_interpreter import fresh_interpreter_report
+
+    report = fresh_interpreter_report()
+    assert report["qcar_gym_imported_before_make"] is False
     x = _expected_design(np.zeros(4), PAPER.bounds)
-    assert float(r) == -PAPER.evaluate(x)["CF"][0] and term == "True" and trunc == "False"
+    assert float(report["reward"]) == -PAPER.evaluate(x)["CF"][0]
+    assert report["terminated"] == "True" and report["truncated"] == "False"
 
 
 # Checkers ---------------------------------------------------------------------------------------

@@ -438,15 +438,9 @@ def test_rl_without_torch_or_sb3_names_the_extra(monkeypatch):
 
 
 def test_import_optimizers_loads_neither_cma_nor_torch_nor_sb3():
-    import pathlib
-    import subprocess
-    import sys
+    from fresh_interpreter import fresh_interpreter_report  # a new process's first import (shared with test_envs)
 
-    code = ("import sys, optimizers; "
-            "print(sorted(m for m in ('cma', 'torch', 'stable_baselines3') if m in sys.modules))")
-    root = pathlib.Path(__file__).resolve().parents[1]  # this checkout's optimizers
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root)
-    assert out.stdout.strip() == "[]"
+    assert fresh_interpreter_report()["heavy"] == []
 
 
 # cmaes restarts (IPOP / BIPOP) ----------------------------------------------------------------------------------
@@ -474,16 +468,16 @@ def test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget():
 @pytest.mark.parametrize("strategy", ["ipop", "bipop"])
 def test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget(strategy, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    # A flat objective: pycma stops every run after its first generation (flat fitness), so 500 evaluations hold
-    # many runs and restart decisions (ipop: populations 6 .. 192, six runs, the seventh cut; bipop: about twenty
-    # runs, five of them large: 6 .. 96) for a sixth of the CPU of 2 500 on Rastrigin (three or four runs). The
+    # A flat objective: pycma stops every run after its first generation (flat fitness), so 300 evaluations hold
+    # many runs and restart decisions (ipop: populations 6 .. 96, five runs, the sixth cut; bipop: 19 runs, the last
+    # cut, five of them large: 6 .. 96) for a tenth of the CPU of 2 500 on Rastrigin (three or four runs). The
     # populations depend on the rules and the seed only; test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget
     # (slow) runs the restarts on Rastrigin.
     def flat(X):
         return np.ones(len(X))
 
     sizes = []
-    budget = 500
+    budget = 300
     kw = dict(budget=budget, seed=1, restarts=9, restart_strategy=strategy)
     res = optimizers.minimize("cmaes", flat, RASTRIGIN_BOX, callback=lambda p: sizes.append(p.batch_f.size), **kw)
     again = optimizers.minimize("cmaes", flat, RASTRIGIN_BOX, **kw)
