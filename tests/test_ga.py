@@ -147,7 +147,12 @@ def test_generation_sizes_and_elitism_keeps_the_best():
         X1 = ga.ask()
 
 
-@pytest.mark.parametrize("preset", ["paper", "goldberg", "matlab"])
+# goldberg and matlab run with -m slow: the default suite runs the same GA loop on the same objective with the
+# paper preset, and those two presets elsewhere: tests/test_peers.py::test_ga_presets_one_over_l_and_matlab (a
+# matlab run: elitism, improvement) and tests/test_constraints.py::test_ga_with_deb_rule_beats_random_search_on_the_
+# constrained_problem (goldberg against random search)
+@pytest.mark.parametrize("preset", ["paper", pytest.param("goldberg", marks=pytest.mark.slow),
+                                    pytest.param("matlab", marks=pytest.mark.slow)])
 def test_ga_improves_on_the_paper_objective(preset):
     import qcar_gym
     prob = qcar_gym.make_problem("paper")

@@ -51,16 +51,29 @@ def test_budget_seed_history(name):
     assert not np.array_equal(other.history.X, res.history.X)
 
 
+def _front_gap(res):
+    # the ZDT1 front has f2 = 1 - sqrt(f1) at g = 1; hypervolume-free check: mean distance of the set above it
+    f1, f2 = res.F.T
+    return float(np.mean(f2 - (1 - np.sqrt(f1))))
+
+
 @pytest.mark.parametrize("name", ["nsga2", "comocma", "weighted"])
 def test_methods_beat_random_search(name):
-    # the ZDT1 front has f2 = 1 - sqrt(f1) at g = 1; hypervolume-free check: mean distance of the set above it
-    def gap(res):
-        f1, f2 = res.F.T
-        return float(np.mean(f2 - (1 - np.sqrt(f1))))
+    # one run of the method at budget 300 against random search's median over 3 seeds (random search costs
+    # nothing): seed 0's gap is 0.035 (nsga2), 0.21 (comocma), 0.23 (weighted) against 1.5; over seeds 0-2 each
+    # method's worst gap (0.15, 0.81, 0.41) is below random search's best (1.28)
+    rand = np.median([_front_gap(minimize_mo("random", zdt1, BOUNDS, budget=300, seed=s)) for s in range(3)])
+    assert _front_gap(minimize_mo(name, zdt1, BOUNDS, budget=300, seed=0, **SMALL[name])) < 0.5 * rand
 
-    # budget 300 (seeds 0-2): random search's median gap 1.5; nsga2's 0.06, comocma's 0.21, weighted's 0.32
-    rand = np.median([gap(minimize_mo("random", zdt1, BOUNDS, budget=300, seed=s)) for s in range(3)])
-    meth = np.median([gap(minimize_mo(name, zdt1, BOUNDS, budget=300, seed=s, **SMALL[name])) for s in range(3)])
+
+# medians over 3 seeds of each method at budget 600 (0.6-0.9 CPU-s each); the same methods and check run in the
+# default suite on one seed at budget 300: test_methods_beat_random_search
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["nsga2", "comocma", "weighted"])
+def test_methods_beat_random_search_median_of_seeds(name):
+    rand = np.median([_front_gap(minimize_mo("random", zdt1, BOUNDS, budget=600, seed=s)) for s in range(3)])
+    meth = np.median([_front_gap(minimize_mo(name, zdt1, BOUNDS, budget=600, seed=s, **SMALL[name]))
+                      for s in range(3)])
     assert meth < rand
 
 
