@@ -226,13 +226,16 @@ def test_deb_order_and_scalar_agree_with_pairwise_tournament_rule():
     np.testing.assert_array_equal(total_violation(np.array([[-1.0, 2.0], [0.0, 0.5]])), [2.0, 0.5])
 
 
-def test_cmaes_constraints_with_restarts_spend_the_budget_and_stay_on_the_optimum(tmp_path, monkeypatch):
+# ipop at 700: the first run stops after 564 evaluations (pycma's tolfun), the restart (population 12) spends the
+# rest. bipop runs with -m slow at 2 000, where it starts its small runs: below about 1 500 it makes exactly ipop's
+# runs here (its first restart is a large one), so the default suite's ipop case covers that path, and bipop's
+# own rules are tests/test_optimizers.py::test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget[bipop]
+@pytest.mark.parametrize("strategy, budget", [("ipop", 700), pytest.param("bipop", 2000, marks=pytest.mark.slow)])
+def test_cmaes_constraints_with_restarts_spend_the_budget_and_stay_on_the_optimum(strategy, budget, tmp_path,
+                                                                                  monkeypatch):
     monkeypatch.chdir(tmp_path)
-    # budget 700: the first run stops after 564 evaluations (pycma's tolfun), the restart (population 12) spends
-    # the rest
-    for strategy in ("ipop", "bipop"):
-        res = run("cmaes", 700, 0, restarts=3, restart_strategy=strategy)
-        assert res.nfev == 700 and res.feasible
-        assert res.fun - F_STAR < 1e-4 and np.abs(res.x - X_STAR).max() < 1e-2
-        assert "restart" in res.message or res.message == "budget exhausted"
+    res = run("cmaes", budget, 0, restarts=3, restart_strategy=strategy)
+    assert res.nfev == budget and res.feasible
+    assert res.fun - F_STAR < 1e-4 and np.abs(res.x - X_STAR).max() < 1e-2
+    assert "restart" in res.message or res.message == "budget exhausted"
     assert list(tmp_path.iterdir()) == []  # pycma and its augmented Lagrangian wrote nothing

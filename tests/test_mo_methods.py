@@ -33,7 +33,7 @@ def test_available():
 
 @pytest.mark.parametrize("name", ["random", "nsga2", "comocma", "weighted"])
 def test_budget_seed_history(name):
-    budget = 157  # no method's batch divides it
+    budget = 67  # no method's batch divides it
     res = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=3, **SMALL[name])
     assert res.nfev == budget == len(res.history) == res.history.X.shape[0]
     assert res.history.F.shape == (budget, 2) and res.message == "budget exhausted"
