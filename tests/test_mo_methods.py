@@ -66,7 +66,7 @@ def test_methods_beat_random_search(name):
     assert _front_gap(minimize_mo(name, zdt1, BOUNDS, budget=300, seed=0, **SMALL[name])) < 0.5 * rand
 
 
-# medians over 3 seeds of each method at budget 600 (0.6-0.9 CPU-s each); the same methods and check run in the
+# medians over 3 seeds of each method at budget 600 (0.4-0.7 CPU-s each); the same methods and check run in the
 # default suite on one seed at budget 300: test_methods_beat_random_search
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["nsga2", "comocma", "weighted"])

@@ -122,8 +122,8 @@ def random_floor():
     return _median_best("random", 1000, range(5))
 
 
-# cmaes at 300 evaluations (median best about 2e-4) against random search's floor at 1 000: a stronger claim than
-# at the same budget, and 40 % of pycma's per-generation cost; de at 1 000 (median about 8e-3)
+# cmaes at 300 evaluations (median best about 2e-4, a third of the generations of 1 000) against random search's
+# floor at 1 000 (about 0.77): a stronger claim than at the same budget; de at 1 000 (median about 8e-3)
 @pytest.mark.parametrize("name, budget", [("cmaes", 300), ("de", 1000)])
 def test_sphere_clear_improvement_over_random(name, budget, random_floor):
     assert _median_best(name, budget, range(3)) < 0.05 * random_floor
@@ -300,7 +300,7 @@ def _check_rl_learns_on_the_paper_objective(paper, **opts):
 
 def test_rl_learns_on_the_paper_objective(paper):
     # 23 envs, one step each (13 updates of 10 full-batch gradient steps, tests/rl_fast.py) learn about as well as
-    # the defaults' 18 updates of 40 minibatch steps at a fifth of the cost: seeds 0-3 end at 0.16-0.17 of random
+    # the defaults' 18 updates of 40 minibatch steps at a quarter of the cost: seeds 0-3 end at 0.16-0.17 of random
     # search's median (defaults: the same) with the last batch's median at 0.016-0.096 of the first's (seed 0:
     # 0.033; defaults 0.009-0.027)
     _check_rl_learns_on_the_paper_objective(paper, n_envs=23, n_steps=1)
@@ -470,9 +470,9 @@ def test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget(strategy, 
     monkeypatch.chdir(tmp_path)
     # A flat objective: pycma stops every run after its first generation (flat fitness), so 300 evaluations hold
     # many runs and restart decisions (ipop: populations 6 .. 96, five runs, the sixth cut; bipop: 19 runs, the last
-    # cut, five of them large: 6 .. 96) for a tenth of the CPU of 2 500 on Rastrigin (three or four runs). The
-    # populations depend on the rules and the seed only; test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget
-    # (slow) runs the restarts on Rastrigin.
+    # cut, five of them large: 6 .. 96) for a seventh (ipop) to a third (bipop) of the CPU of 2 500 evaluations on
+    # Rastrigin (three or four runs). The populations depend on the rules and the seed only;
+    # test_cmaes_ipop_restarts_help_on_rastrigin_at_a_fixed_budget (slow) runs the restarts on Rastrigin.
     def flat(X):
         return np.ones(len(X))
 
