@@ -33,7 +33,7 @@ def test_available():
 
 @pytest.mark.parametrize("name", ["random", "nsga2", "comocma", "weighted"])
 def test_budget_seed_history(name):
-    budget = 157  # no method's batch divides it
+    budget = 67  # no method's batch divides it
     res = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=3, **SMALL[name])
     assert res.nfev == budget == len(res.history) == res.history.X.shape[0]
     assert res.history.F.shape == (budget, 2) and res.message == "budget exhausted"
@@ -44,23 +44,36 @@ def test_budget_seed_history(name):
     keep = brute_nondominated(res.history.F)
     np.testing.assert_array_equal(res.F, res.history.F[keep])
     np.testing.assert_array_equal(res.X, res.history.X[keep])
-    again = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=3, **SMALL[name])
-    np.testing.assert_array_equal(again.history.X, res.history.X)
-    other = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=4, **SMALL[name])
-    assert not np.array_equal(other.history.X, res.history.X)
+    # a second run seeded with a Generator of seed 3 repeats the run; seed 4 does not
     gen = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=np.random.default_rng(3), **SMALL[name])
     np.testing.assert_array_equal(gen.history.X, res.history.X)
+    other = minimize_mo(name, zdt1, BOUNDS, budget=budget, seed=4, **SMALL[name])
+    assert not np.array_equal(other.history.X, res.history.X)
+
+
+def _front_gap(res):
+    # the ZDT1 front has f2 = 1 - sqrt(f1) at g = 1; hypervolume-free check: mean distance of the set above it
+    f1, f2 = res.F.T
+    return float(np.mean(f2 - (1 - np.sqrt(f1))))
 
 
 @pytest.mark.parametrize("name", ["nsga2", "comocma", "weighted"])
 def test_methods_beat_random_search(name):
-    # the ZDT1 front has f2 = 1 - sqrt(f1) at g = 1; hypervolume-free check: mean distance of the set above it
-    def gap(res):
-        f1, f2 = res.F.T
-        return float(np.mean(f2 - (1 - np.sqrt(f1))))
+    # one run of the method at budget 300 against random search's median over 3 seeds (random search costs
+    # nothing): seed 0's gap is 0.035 (nsga2), 0.21 (comocma), 0.23 (weighted) against 1.5; over seeds 0-2 each
+    # method's worst gap (0.15, 0.81, 0.41) is below random search's best (1.28)
+    rand = np.median([_front_gap(minimize_mo("random", zdt1, BOUNDS, budget=300, seed=s)) for s in range(3)])
+    assert _front_gap(minimize_mo(name, zdt1, BOUNDS, budget=300, seed=0, **SMALL[name])) < 0.5 * rand
 
-    rand = np.median([gap(minimize_mo("random", zdt1, BOUNDS, budget=600, seed=s)) for s in range(3)])
-    meth = np.median([gap(minimize_mo(name, zdt1, BOUNDS, budget=600, seed=s, **SMALL[name])) for s in range(3)])
+
+# medians over 3 seeds of each method at budget 600 (0.4-0.7 CPU-s each); the same methods and check run in the
+# default suite on one seed at budget 300: test_methods_beat_random_search
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["nsga2", "comocma", "weighted"])
+def test_methods_beat_random_search_median_of_seeds(name):
+    rand = np.median([_front_gap(minimize_mo("random", zdt1, BOUNDS, budget=600, seed=s)) for s in range(3)])
+    meth = np.median([_front_gap(minimize_mo(name, zdt1, BOUNDS, budget=600, seed=s, **SMALL[name]))
+                      for s in range(3)])
     assert meth < rand
 
 
