@@ -46,7 +46,6 @@ import pathlib
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
 from .fileio import atomic_write_text, read_package_json
 from .reference import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
@@ -174,6 +173,8 @@ def _solve_constrained(f_obj, f_cons, starts_u, scale_obj, scale_cons, nfev_box)
 
     ``f_obj(U) -> (n,)``, ``f_cons(U) -> (n, m)``; returns ``None`` when no start nor polish is feasible.
     """
+    from scipy.optimize import minimize  # lazily: half a second of every import of optimizers.mo
+
     d = starts_u.shape[1]
     h = 1e-7
     cache: dict[bytes, tuple] = {}
