@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from experiments.amortised import HeldOutSet, read_method, run_amortised, track_dir
-from experiments.config import AmortisedSpec, config_from_dict
+from experiments.amortised import held_out_rounds, read_method, run_amortised, track_dir
+from experiments.config import config_from_dict
 
+# Two held-out conditions and K = 1, 2 training conditions: each one a constrained reference solve (0.5 s CPU).
+# tests/test_amortised_jobs.py draws the same test set (same name, ranges, size and master seed), so in one pytest
+# process its in-process run finds these optima solved.
 TINY = {
-    "name": "tiny", "test_size": 3, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1, 2],
+    "name": "tiny", "test_size": 2, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1, 2],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
     "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8]}},
 }
@@ -35,12 +38,12 @@ def test_end_to_end_regret_nonnegative_and_budgets(tiny_run):
     cfg = tiny_run
     spec = cfg.amortised[0]
     test = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())
-    assert len(test["conditions"]) == 3
+    assert len(test["conditions"]) == 2
     for method in spec.methods:
         rec = read_method(cfg.out, spec, method, 0, cfg.master_seed)
         assert rec is not None and rec["error"] is None, rec and rec.get("traceback")
         for point in rec["curve"]:
-            assert len(point["regret"]) == 3
+            assert len(point["regret"]) == 2
             assert min(point["regret"]) >= -1e-6, (method, point)
         evals = [p["evaluations"] for p in rec["curve"]]
         assert evals == sorted(evals)
@@ -65,9 +68,15 @@ def test_dataset_is_charged_the_solver_and_held_out(tiny_run):
     assert len(train) == 2 and not any(c in test["conditions"] for c in train)
     nfev = [qcar_gym.reference_for("ride", c).nfev for c in train]
     assert [p["evaluations"] for p in rec["curve"]] == [nfev[0], nfev[0] + nfev[1]]
-    # K = 1: every test condition gets the single solved design
+    # K = 1: every test condition gets the single solved design (its regret recomputed at each condition); the
+    # final K = 2 designs are each the solved design of one of the two training conditions
+    solved = [np.asarray(qcar_gym.reference_for("ride", c).x) for c in train]
+    for i, c in enumerate(test["conditions"]):
+        prob = qcar_gym.make_problem("ride", **c)
+        s = prob.objective("AW_seat")(solved[0]) + test["penalty"] * prob.violation(solved[0])
+        assert rec["curve"][0]["regret"][i] == pytest.approx(float(s[0]) - test["optimum"][i], rel=1e-9, abs=1e-12)
     X = np.array(rec["designs"])
-    assert X.shape == (3, 4)
+    assert X.shape == (2, 4) and all(any(np.array_equal(x, d) for d in solved) for x in X)
 
 
 def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
@@ -79,17 +88,15 @@ def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
         a = read_method(cfg.out, spec, method, 0, cfg.master_seed)
         b = read_method(again.out, again.amortised[0], method, 0, again.master_seed)
         assert a["curve"] == b["curve"] and a["designs"] == b["designs"], method
-    # another master seed, another test set. Sets of ONE condition (each costs a reference solve): the draws are
-    # seeded by master seed and track name, not by the size, so it is the first condition of the set of three.
-    fields = {k: v for k, v in TINY.items() if k not in ("ranges", "options", "methods", "dataset_sizes")}
+    # another master seed, another test set. The candidates a test set is drawn from, before any is solved (the
+    # first round of held_out_rounds: as many as the set needs; each one would cost a reference solve), are
+    # seeded by master seed and track name; every candidate here has a feasible design, so they ARE the test set.
+    def candidates(master_seed):
+        return next(held_out_rounds(spec, master_seed))
 
-    def first_condition(master_seed):
-        return HeldOutSet(AmortisedSpec(**{**fields, "test_size": 1}, ranges=spec.ranges),
-                          master_seed=master_seed).conditions
-
-    first = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())["conditions"]
-    assert first_condition(cfg.master_seed) == first[:1]  # like is compared with like below
-    assert first_condition(4) != first[:1]
+    saved = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())["conditions"]
+    assert candidates(cfg.master_seed) == saved  # like is compared with like below
+    assert candidates(cfg.master_seed + 1) != saved
 
 
 def test_report_section(tiny_run):
@@ -105,7 +112,7 @@ def test_report_section(tiny_run):
     ({"bogus": 1}, "unknown key"),
     ({"methods": ["rl", "nope"]}, "nope"),
     ({"methods": []}, "methods"),
-    ({"budget": 2}, "budget"),
+    ({"budget": 1}, "budget"),
     ({"dataset_sizes": [2, 1]}, "dataset_sizes"),
     ({"ranges": {"speed": [5.0, 20.0]}}, "speed"),
     ({"ranges": {"road_class": ["Z"]}}, "road_class"),

@@ -12,6 +12,8 @@ from experiments.amortised import read_method, run_amortised, track_dir
 from experiments.amortised_report import amortised_section
 from experiments.config import config_from_dict
 
+# The test set of tests/test_amortised.py (same name, ranges, size and master seed: the same two conditions, so in
+# one pytest process the in-process runs here find their optima solved; the workers solve them again).
 TINY = {
     "name": "tiny", "test_size": 2, "budget": 32, "methods": ["random", "dataset-idw"], "dataset_sizes": [1],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
@@ -21,7 +23,7 @@ RL = {"methods": ["rl", "cmaes", "dataset-idw"], "options": {"rl": {"n_envs": 4,
 
 
 def _config(out, **changes):
-    return config_from_dict({"experiment": {"out": str(out), "master_seed": 8}, "amortised": [{**TINY, **changes}]})
+    return config_from_dict({"experiment": {"out": str(out), "master_seed": 3}, "amortised": [{**TINY, **changes}]})
 
 
 def _same_for_jobs_1_and_2(tmp_path_factory, **changes):

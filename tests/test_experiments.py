@@ -77,11 +77,12 @@ def _without_wall(rows: list[dict]) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
-    """The tiny config run once end to end through the ``qcar`` command (in-process)."""
+    """The tiny config run once end to end through the ``qcar`` command (in-process), report without figures
+    (``qcar report`` drawing every figure of a sweep: tests/test_report_stats.py)."""
     tmp = tmp_path_factory.mktemp("tiny")
     out = tmp / "out"
     path = _write(tmp, TINY, out)
-    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1"])
+    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1", "--no-figures"])
     return path, out, status
 
 
@@ -192,11 +193,10 @@ def test_tiny_sweep_writes_summary_traces_metadata_and_report(tiny_sweep):
     env = json.loads((out / "environment.json").read_text())
     assert env["packages"]["numpy"] == np.__version__ and env["cpu_count"] >= 1
     text = (out / "report.md").read_text()
-    for heading in ("Table 1", "Fixed-budget", "ERT", "Rank-sum", "Wall time"):
+    for heading in ("Table 1", "Fixed-budget", "ERT", "Rank-sum", "Wall time", "Aggregate over problems"):
         assert heading in text
-    for png in ("mixed-convergence.png", "mixed-ecdf.png", "HA-convergence.png", "HA-ecdf.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert f"]({png})" in text
+    # --no-figures: no figure drawn or linked (figures: tests/test_report_stats.py)
+    assert not list(out.glob("*.png")) and ".png" not in text
     assert "| Classic lower | classic | 2500 | 131.59 | 16000 | 980 |" in text
 
 
@@ -258,8 +258,9 @@ def test_exit_status_is_capped():
 
 @pytest.mark.slow
 def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
-    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the rows of a --jobs 2 sweep,
-    its suspects rerun in fresh pools, with the in-process ones.)"""
+    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the random-search rows of a
+    --jobs 2 sweep, one worker dying and a fresh one taking its place, with the in-process ones; this one has every
+    run of the tiny config, CMA-ES included, on a healthy pool.)"""
     _, out, _ = tiny_sweep
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "pool"))
     res = runner.run_sweep(config, jobs=2, progress=False)
@@ -327,7 +328,7 @@ def test_fixed_budgets():
 def test_report_command_rewrites_report(tiny_sweep, capsys):
     _, out, _ = tiny_sweep
     (out / "report.md").unlink()
-    assert qcar_main(["report", str(out), "--no-figures"]) == 0  # the tables; the tiny sweep's test has figures
+    assert qcar_main(["report", str(out), "--no-figures"]) == 0  # the tables; figures: test_report_stats.py
     text = (out / "report.md").read_text()
     assert "Fixed-budget" in text and ".png" not in text
     assert qcar_main(["report", str(out / "nowhere")]) == 64  # EX_USAGE
@@ -357,30 +358,25 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in capsys.readouterr().err
 
 
-def execute_or_die(run, out_dir):
-    """A run whose worker process dies (as if killed or out of memory) for one run, the real run otherwise."""
-    import os
-
-    if run.optimizer.name == "random" and run.seed_index == 0 and run.problem.objective == "mixed":
-        os._exit(3)
-    return runner.execute_run(run, out_dir)
-
-
 def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
-    config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
-    monkeypatch.setattr(runner, "execute_run", execute_or_die)  # pickled by name: the workers import this module
+    from a_workers import execute_or_die  # pickled by name: the workers import that light module
+
+    # the tiny config's random runs (4: 2 problems x 2 seeds, seeds keyed by labels: the tiny sweep's ones) on 2
+    # workers; random search only, as importing cma costs each spawned worker 1.5 s CPU
+    config = cfg.with_overrides(cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0], optimizers=["random"])
+    monkeypatch.setattr(runner, "execute_run", execute_or_die)
     res = runner.run_sweep(config, jobs=2, progress=False)
     rows = _rows(tmp_path / "out")
     failed = [r for r in rows if r["error"]]
     assert res.n_failed == 1 and len(failed) == 1
     assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
     assert "BrokenProcessPool" in failed[0]["error"]
-    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 8
-    # every other run, in the pool or rerun in a fresh one, gives the in-process sweep's row (same config)
+    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 4
+    # every other run, in the pool or on the fresh worker that replaced the dead one, gives the in-process row
     key = ("problem", "optimizer", "seed_index")
     in_process = {tuple(r[k] for k in key): r for r in _without_wall(_rows(tiny_sweep[1]))}
     ok = [r for r in _without_wall(rows) if not r["error"]]
-    assert len(ok) == 7 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
+    assert len(ok) == 3 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
 
 
 OVERRIDDEN = """
@@ -423,7 +419,9 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     monkeypatch.setattr(problem_module.Problem, "solve_reference", no_solving)
     row = runner.execute_run(runner.plan_runs(config)[0], out)
     assert row["error"] is None and row["f_ref"] == saved[prob.fingerprint()]["SD"]["fun"]
-    report.write_report(out)
+    # and so does the report (tables only: figures are tested elsewhere): its reference row is the saved optimum
+    text = report.write_report(out, figures=False).read_text()
+    assert f"| SD | reference optimum | {sd['x'][0]:.6g} | {sd['x'][1]:.6g} |" in text
 
 
 def test_report_table1_gives_metric_units(tiny_sweep):

@@ -75,18 +75,27 @@ def test_rank_sum_table_shows_holm_adjusted_values():
     assert f"{p_ab:.2g} ({adj[0]:.2g})" in text and f"{p_ac:.2g} ({adj[1]:.2g})" in text
 
 
-def test_report_has_ci_holm_and_aggregate_sections(tmp_path):
+def test_report_has_ci_holm_and_aggregate_sections(tmp_path, capsys):
+    """Also the one test of the single-objective report WITH its figures (``qcar report`` draws them by default;
+    the other sweep tests pass ``--no-figures``): each problem's convergence and ECDF plots and the aggregate ECDF
+    are PNG files linked from report.md."""
     from experiments import runner
     from experiments.config import config_from_dict
+    from qcar_gym.cli import main as qcar_main
 
+    out = tmp_path / "out"
     config = config_from_dict({
-        "experiment": {"budget": 30, "seeds": 2, "out": str(tmp_path / "out")},
+        "experiment": {"budget": 30, "seeds": 2, "out": str(out)},
         "problems": [{"objective": "SD"}],
         "optimizers": [{"name": "random"}, {"name": "multistart"}],
     })
     runner.run_sweep(config, progress=False)
-    text = report.write_report(tmp_path / "out").read_text()
-    for needle in ("bootstrap confidence interval", "Holm-adjusted", "## Aggregate over problems", "mean rank",
-                   "](aggregate-ecdf.png)"):
+    assert qcar_main(["report", str(out)]) == 0
+    assert str(out / "report.md") in capsys.readouterr().out
+    text = (out / "report.md").read_text()
+    for needle in ("bootstrap confidence interval", "Holm-adjusted", "## Aggregate over problems", "mean rank"):
         assert needle in text
-    assert (tmp_path / "out" / "aggregate-ecdf.png").read_bytes()[:4] == b"\x89PNG"
+    pngs = ("SD-convergence.png", "SD-ecdf.png", "aggregate-ecdf.png")
+    assert sorted(p.name for p in out.glob("*.png")) == sorted(pngs)
+    for png in pngs:
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and f"]({png})" in text

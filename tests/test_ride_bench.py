@@ -57,9 +57,12 @@ def _write(tmp_path: pathlib.Path, text: str, out: pathlib.Path) -> pathlib.Path
 
 @pytest.fixture(scope="module")
 def ride_sweep(tmp_path_factory):
+    """RIDE run once through ``qcar bench``, the report without figures (7 of them: 3 s CPU); the never-feasible
+    problem's own figures are drawn in test_never_feasible_runs_reach_no_target_and_the_report_says_so."""
     tmp = tmp_path_factory.mktemp("ride")
     out = tmp / "out"
-    status = qcar_main(["bench", "--config", str(_write(tmp, RIDE, out)), "--no-progress", "--jobs", "1"])
+    status = qcar_main(["bench", "--config", str(_write(tmp, RIDE, out)), "--no-progress", "--jobs", "1",
+                        "--no-figures"])
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     return out, status, rows
@@ -107,7 +110,7 @@ def test_ride_runs_use_the_constraints_and_the_constrained_reference(ride_sweep)
     assert any(r["feasible"] == "True" for r in rows if r["problem"] == "AW_seat")
 
 
-def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep):
+def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep, tmp_path):
     out, _, rows = ride_sweep
     config = cfg.read_saved_config(out)
     all_runs, failed = report.load_runs(config, out)
@@ -134,8 +137,12 @@ def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep):
     ride = qcar_gym.make_problem("ride")
     ref = ride.reference("AW_seat")
     assert f"| AW_seat | constrained reference | {ref.x[0]:.6g} | {ref.x[1]:.6g} |" in text
-    for png in ("tight-convergence.png", "tight-ecdf.png", "AW_seat-convergence.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # the figures of the problem whose runs found (almost) nothing feasible: drawn (inf gaps left out), not a crash
+    (tight,) = [p for p in config.problems if p.name == "tight"]
+    names = report._plot_problem(tight, all_runs["tight"], config.budget, tmp_path)
+    assert names == ["tight-convergence.png", "tight-ecdf.png"]
+    for png in names:
+        assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_ride_problem_tables_are_validated_at_load(tmp_path):

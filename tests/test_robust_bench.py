@@ -46,7 +46,7 @@ def robust_sweep(tmp_path_factory):
     out = tmp / "out"
     path = tmp / "cfg.toml"
     path.write_text(ROBUST.format(out=out.as_posix()))
-    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1"])
+    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1", "--no-figures"])  # tables
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     return out, status, rows
