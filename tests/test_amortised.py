@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from experiments.amortised import held_out_rounds, read_method, run_amortised, track_dir
+from experiments.amortised import HeldOutSet, dataset_curve, held_out_rounds, read_method, run_amortised, track_dir
 from experiments.config import config_from_dict
 
 # Two held-out conditions and K = 1, 2 training conditions: each one a constrained reference solve (0.5 s CPU).
@@ -77,6 +77,36 @@ def test_dataset_is_charged_the_solver_and_held_out(tiny_run):
         assert rec["curve"][0]["regret"][i] == pytest.approx(float(s[0]) - test["optimum"][i], rel=1e-9, abs=1e-12)
     X = np.array(rec["designs"])
     assert X.shape == (2, 4) and all(any(np.array_equal(x, d) for d in solved) for x in X)
+
+
+@pytest.mark.parametrize("idw", [False, True], ids=["nearest", "idw"])
+def test_dataset_designs_by_hand(tmp_path, idw):
+    """``dataset``: the solved design of the nearest training condition; ``dataset-idw``: the inverse-distance
+    weighted mean of the 3 nearest ones' designs (normalised box coordinates); distances in condition coordinates
+    scaled to the ranges. Given conditions, optima and designs: nothing is solved."""
+    spec = _config(tmp_path, methods=["dataset-idw"], dataset_sizes=[2, 4], penalty=1.0, options={}).amortised[0]
+    conds = [{"m": 60.0, "speed": 12.0, "road_class": "B"}, {"m": 100.0, "speed": 18.5, "road_class": "B"}]
+    test = HeldOutSet(spec, conditions=conds, optima=[0.1, 0.2])
+    tm, ts = np.array([55.0, 95.0, 70.0, 104.0]), np.array([11.0, 19.0, 15.0, 12.0])
+    train = [{"m": m, "speed": s, "road_class": "B"} for m, s in zip(tm, ts)]
+    lo, hi = test.base.bounds.T
+    designs = lo + np.random.default_rng(0).random((4, 4)) * (hi - lo)
+    solved = [{"x": list(x), "fun": 0.0, "nfev": 100 + j} for j, x in enumerate(designs)]
+    curve, X, extra = dataset_curve(test, spec, train, solved, idw=idw)
+    assert [p["evaluations"] for p in curve] == [100 + 101, 100 + 101 + 102 + 103]  # K = 2, 4: nested, charged
+    assert extra == {"train_conditions": train, "solver_nfev": [100, 101, 102, 103]}
+    for i, c in enumerate(conds):
+        d = np.hypot((c["m"] - tm) / 60.0, (c["speed"] - ts) / 10.0)  # ranges: m 50-110 kg, speed 10-20 m/s
+        if not idw:
+            expect = designs[np.argmin(d)]
+        else:
+            near = np.argsort(d)[:3]
+            w = 1.0 / d[near]
+            expect = lo + (hi - lo) * (w @ ((designs[near] - lo) / (hi - lo))) / w.sum()
+        np.testing.assert_allclose(X[i], expect, rtol=1e-6)
+        prob = qcar_gym.make_problem("ride", **c)
+        s = prob.objective("AW_seat")(X[i]) + 1.0 * prob.violation(X[i])
+        assert curve[-1]["regret"][i] == pytest.approx(float(s[0]) - [0.1, 0.2][i], rel=1e-9, abs=1e-12)
 
 
 def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
