@@ -12,13 +12,14 @@ from experiments.amortised import read_method, run_amortised, track_dir
 from experiments.amortised_report import amortised_section
 from experiments.config import config_from_dict
 
-# The test set of tests/test_amortised.py (same name, ranges, size and master seed: the same two conditions) and the
-# first training condition of its dataset method, so in one pytest process the in-process runs here find their
-# optima solved (the workers solve them again). A fixed penalty: the default one (the exact-penalty rule over the
-# test set, 0.3 s CPU each time a test set is assembled) is test_amortised.py's; here only the equality of the
-# files matters. (dataset-idw through the pool: the slow RL variant below; its designs: test_amortised.py.)
+# The test set of tests/test_amortised.py (same name, ranges, size and master seed: the same two conditions, so in
+# one pytest process the in-process runs here find their optima solved; the workers solve them again, one each).
+# Two per-condition methods: their pieces spread over both workers. A fixed penalty: the default one (the
+# exact-penalty rule over the test set, 0.3 s CPU each time a test set is assembled) is test_amortised.py's; here
+# only the equality of the files matters. (A dataset baseline's training solves through the pool: the slow RL
+# variant below, with dataset-idw; the dataset designs: test_amortised.py.)
 TINY = {
-    "name": "tiny", "test_size": 2, "budget": 32, "methods": ["random", "dataset"], "dataset_sizes": [1],
+    "name": "tiny", "test_size": 2, "budget": 32, "methods": ["random", "de"], "dataset_sizes": [1],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]}, "penalty": 100.0,
 }
 # (random search: CMA-ES is the same through the pool, but importing cma costs each spawned worker 1.2 s CPU)
@@ -71,7 +72,7 @@ def test_a_rerun_reuses_the_test_set_and_the_finished_methods(serial_and_pooled,
     one, _ = serial_and_pooled
     spec = one.amortised[0]
     before = _files(one)
-    kept = amortised.method_path(one.out, spec, "dataset", 0).read_text()
+    kept = amortised.method_path(one.out, spec, "de", 0).read_text()
     amortised.method_path(one.out, spec, "random", 0).unlink()
 
     def no_solving(*args, **kwargs):
@@ -79,7 +80,7 @@ def test_a_rerun_reuses_the_test_set_and_the_finished_methods(serial_and_pooled,
 
     monkeypatch.setattr(amortised, "solve_condition", no_solving)
     assert run_amortised(one, progress=False, jobs=1) == 0
-    assert amortised.method_path(one.out, spec, "dataset", 0).read_text() == kept  # not run again
+    assert amortised.method_path(one.out, spec, "de", 0).read_text() == kept  # not run again
     assert _files(one) == before
 
 

@@ -225,9 +225,13 @@ def test_same_master_seed_same_summary(tiny_sweep, tmp_path):
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "again"))
     runner.run_sweep(config, progress=False)
     assert _without_wall(_rows(tmp_path / "again")) == _without_wall(_rows(out))
-    other = config.replace(master_seed=config.master_seed + 1, out=str(tmp_path / "other"))
+    # another master seed: other seeds (one run of it is enough to see its row's seed change)
+    other = cfg.with_overrides(config.replace(master_seed=config.master_seed + 1), optimizers=["random"],
+                               objectives=["mixed"], seeds=1, out=str(tmp_path / "other"))
     runner.run_sweep(other, progress=False)
-    assert [r["seed"] for r in _rows(tmp_path / "other")] != [r["seed"] for r in _rows(out)]
+    (row,) = _rows(tmp_path / "other")
+    (same_run,) = [r for r in _rows(out) if (r["problem"], r["optimizer"], r["seed_index"]) == ("mixed", "random", "0")]
+    assert row["seed"] != same_run["seed"] and row["best_f"] != same_run["best_f"]
 
 
 def test_failing_optimiser_is_recorded_not_fatal(tmp_path, broken_method):
