@@ -17,7 +17,7 @@ from experiments.config import config_from_dict
 TINY = {
     "name": "tiny", "test_size": 2, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1, 2],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
-    "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8]}},
+    "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8], "n_epochs": 2}},  # 2 PPO updates of 2 epochs
 }
 
 
