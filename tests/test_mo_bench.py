@@ -113,19 +113,18 @@ def test_qcar_front_command(tmp_path):
 
 
 def test_mo_bench_in_a_process_pool_matches_in_process(mo_sweep, tmp_path):
-    # --jobs 2 runs the same runs in spawned workers: identical traces (seeded), one row each. The first seed of
-    # each method (2 runs, the least that takes the pool: one worker each, a spawned worker costs 1 s CPU)
+    # --jobs 2 runs the same runs in spawned workers: identical traces (seeded), one row each
     out = tmp_path / "mo2"
     cfg = tmp_path / "mo2.toml"
     cfg.write_text(CONFIG.format(out=out))
-    assert main(["bench", "--config", str(cfg), "--jobs", "2", "--seeds", "1", "--no-progress", "--no-figures"]) == 0
+    assert main(["bench", "--config", str(cfg), "--jobs", "2", "--no-progress", "--no-figures"]) == 0
     assert mo_sweep[2] == 0
     pool = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
-    serial = {k: v for k, v in mo_sweep[3].items() if k.name == "seed-000.npz"}
-    assert serial.keys() == pool.keys() and len(pool) == 2
-    for key, tr in serial.items():
-        np.testing.assert_array_equal(tr["X"], pool[key]["X"])
-        np.testing.assert_array_equal(tr["F"], pool[key]["F"])
+    traces = {"1": mo_sweep[3], "2": pool}
+    assert traces["1"].keys() == traces["2"].keys() and len(traces["1"]) == 4
+    for key, tr in traces["1"].items():
+        np.testing.assert_array_equal(tr["X"], traces["2"][key]["X"])
+        np.testing.assert_array_equal(tr["F"], traces["2"][key]["F"])
 
 
 RIDE = CONFIG.replace('problem = "paper"\npair = ["HA", "SD"]', 'problem = "ride"\npair = ["AW_seat", "SD_rms"]')
