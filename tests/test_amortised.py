@@ -11,11 +11,12 @@ import qcar_gym
 from experiments.amortised import HeldOutSet, dataset_curve, held_out_rounds, read_method, run_amortised, track_dir
 from experiments.config import config_from_dict
 
-# Two held-out conditions and K = 1, 2 training conditions: each one a constrained reference solve (0.5 s CPU).
-# tests/test_amortised_jobs.py draws the same test set (same name, ranges, size and master seed), so in one pytest
-# process its in-process run finds these optima solved.
+# Two held-out conditions and K = 1 training condition: each one a constrained reference solve (0.5 s CPU); nested
+# sizes K (the dataset curve, each K charged its solves) are checked by hand in test_dataset_designs_by_hand.
+# tests/test_amortised_jobs.py draws from the same test-set stream (same name, ranges and master seed), so in one
+# pytest process its in-process runs find these optima solved.
 TINY = {
-    "name": "tiny", "test_size": 2, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1, 2],
+    "name": "tiny", "test_size": 2, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
     "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8], "n_epochs": 2}},  # 2 PPO updates of 2 epochs
 }
@@ -64,19 +65,17 @@ def test_dataset_is_charged_the_solver_and_held_out(tiny_run):
     spec = cfg.amortised[0]
     rec = read_method(cfg.out, spec, "dataset", 0, cfg.master_seed)
     test = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())
-    train = rec["train_conditions"]
-    assert len(train) == 2 and not any(c in test["conditions"] for c in train)
-    nfev = [qcar_gym.reference_for("ride", c).nfev for c in train]
-    assert [p["evaluations"] for p in rec["curve"]] == [nfev[0], nfev[0] + nfev[1]]
-    # K = 1: every test condition gets the single solved design (its regret recomputed at each condition); the
-    # final K = 2 designs are each the solved design of one of the two training conditions
-    solved = [np.asarray(qcar_gym.reference_for("ride", c).x) for c in train]
+    (train,) = rec["train_conditions"]
+    assert train not in test["conditions"]
+    solved = qcar_gym.reference_for("ride", train)
+    assert [p["evaluations"] for p in rec["curve"]] == [solved.nfev]
+    # K = 1: every test condition gets the single solved design (its regret recomputed at each condition)
+    X = np.array(rec["designs"])
+    np.testing.assert_array_equal(X, np.tile(solved.x, (2, 1)))
     for i, c in enumerate(test["conditions"]):
         prob = qcar_gym.make_problem("ride", **c)
-        s = prob.objective("AW_seat")(solved[0]) + test["penalty"] * prob.violation(solved[0])
+        s = prob.objective("AW_seat")(solved.x) + test["penalty"] * prob.violation(solved.x)
         assert rec["curve"][0]["regret"][i] == pytest.approx(float(s[0]) - test["optimum"][i], rel=1e-9, abs=1e-12)
-    X = np.array(rec["designs"])
-    assert X.shape == (2, 4) and all(any(np.array_equal(x, d) for d in solved) for x in X)
 
 
 @pytest.mark.parametrize("idw", [False, True], ids=["nearest", "idw"])

@@ -13,11 +13,10 @@ from experiments.amortised_report import amortised_section
 from experiments.config import config_from_dict
 
 # The test set of tests/test_amortised.py (same name, ranges, size and master seed: the same two conditions, so in
-# one pytest process the in-process runs here find their optima solved; the workers solve them again, one each).
-# Two per-condition methods: their pieces spread over both workers. A fixed penalty: the default one (the
-# exact-penalty rule over the test set, 0.3 s CPU each time a test set is assembled) is test_amortised.py's; here
-# only the equality of the files matters. (A dataset baseline's training solves through the pool: the slow RL
-# variant below, with dataset-idw; the dataset designs: test_amortised.py.)
+# one pytest process the in-process runs here find their optima solved; spawned workers solve them again). A fixed
+# penalty: the default one (the exact-penalty rule over the test set, 0.3 s CPU each time a test set is assembled)
+# is test_amortised.py's; here only the equality of the files matters. (A dataset baseline's training solves
+# through the pool: the slow RL variant below, with dataset-idw; the dataset designs: test_amortised.py.)
 TINY = {
     "name": "tiny", "test_size": 2, "budget": 32, "methods": ["random", "de"], "dataset_sizes": [1],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]}, "penalty": 100.0,
@@ -51,14 +50,21 @@ def _files(cfg) -> dict:
     return {"records": recs, "test_set": test}
 
 
-@pytest.fixture(scope="module")
-def serial_and_pooled(tmp_path_factory):
-    return _same_for_jobs_1_and_2(tmp_path_factory)
-
-
-def test_jobs_1_and_2_give_the_same_results(serial_and_pooled):
-    one, _ = serial_and_pooled
+def test_jobs_1_and_2_give_the_same_results(tmp_path_factory):
+    """One held-out condition and one method: at --jobs 2 the pool's pieces (the test set's reference solve, then
+    the optimiser run at that condition) come one at a time, so one spawned worker runs them all (each worker costs
+    about 1 s CPU to start and 0.5 s to import the solver's scipy.optimize); pieces spread over two workers:
+    test_jobs_1_and_2_give_the_same_results_on_two_workers and the RL variant (slow)."""
+    one, _ = _same_for_jobs_1_and_2(tmp_path_factory, test_size=1, methods=["random"])
     assert len(_files(one)["records"]["random"]["curve"]) == len(amortised.CURVE_FRACTIONS)
+
+
+@pytest.mark.slow
+def test_jobs_1_and_2_give_the_same_results_on_two_workers(tmp_path_factory):
+    """Two conditions and two methods: the pieces of each method spread over both workers. (The default suite's
+    test_jobs_1_and_2_give_the_same_results runs the same pool code with one worker.)"""
+    one, _ = _same_for_jobs_1_and_2(tmp_path_factory)
+    assert len(_files(one)["records"]["de"]["curve"]) == len(amortised.CURVE_FRACTIONS)
 
 
 @pytest.mark.slow
@@ -68,8 +74,9 @@ def test_jobs_1_and_2_give_the_same_results_with_rl(tmp_path_factory):
     _same_for_jobs_1_and_2(tmp_path_factory, **RL)
 
 
-def test_a_rerun_reuses_the_test_set_and_the_finished_methods(serial_and_pooled, monkeypatch):
-    one, _ = serial_and_pooled
+def test_a_rerun_reuses_the_test_set_and_the_finished_methods(tmp_path, monkeypatch):
+    one = _config(tmp_path)
+    assert run_amortised(one, progress=False, jobs=1) == 0
     spec = one.amortised[0]
     before = _files(one)
     kept = amortised.method_path(one.out, spec, "de", 0).read_text()

@@ -262,9 +262,9 @@ def test_exit_status_is_capped():
 
 @pytest.mark.slow
 def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
-    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the random-search rows of a
-    --jobs 2 sweep, one worker dying and a fresh one taking its place, with the in-process ones; this one has every
-    run of the tiny config, CMA-ES included, on a healthy pool.)"""
+    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the random-search row of a
+    --jobs 2 sweep, run beside a worker that died, with the in-process one; this one has every run of the tiny
+    config, CMA-ES included, on a healthy pool.)"""
     _, out, _ = tiny_sweep
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "pool"))
     res = runner.run_sweep(config, jobs=2, progress=False)
@@ -362,12 +362,15 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in capsys.readouterr().err
 
 
-def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
+def _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds: int) -> None:
+    """The tiny config's random-search runs (seeds keyed by labels: the tiny sweep's ones) on 2 spawned workers,
+    the worker of the (mixed, random, seed 0) run dying: that run alone fails; every other run, in the pool or on
+    a fresh worker that took the dead one's place, gives the in-process row. Random search only: importing cma
+    costs each spawned worker 1.5 s CPU."""
     from a_workers import execute_or_die  # pickled by name: the workers import that light module
 
-    # the tiny config's random runs (4: 2 problems x 2 seeds, seeds keyed by labels: the tiny sweep's ones) on 2
-    # workers; random search only, as importing cma costs each spawned worker 1.5 s CPU
-    config = cfg.with_overrides(cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0], optimizers=["random"])
+    config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
+    config = cfg.with_overrides(config, optimizers=["random"], seeds=seeds)
     monkeypatch.setattr(runner, "execute_run", execute_or_die)
     res = runner.run_sweep(config, jobs=2, progress=False)
     rows = _rows(tmp_path / "out")
@@ -375,12 +378,25 @@ def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch)
     assert res.n_failed == 1 and len(failed) == 1
     assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
     assert "BrokenProcessPool" in failed[0]["error"]
-    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 4
-    # every other run, in the pool or on the fresh worker that replaced the dead one, gives the in-process row
+    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 2 * seeds
     key = ("problem", "optimizer", "seed_index")
     in_process = {tuple(r[k] for k in key): r for r in _without_wall(_rows(tiny_sweep[1]))}
     ok = [r for r in _without_wall(rows) if not r["error"]]
-    assert len(ok) == 3 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
+    assert len(ok) == 2 * seeds - 1 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
+
+
+def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
+    """Two runs on two workers (the least that takes the pool): the dead worker's run fails, the other one is
+    the in-process run. A fresh worker replacing the dead one for queued runs: the slow variant below."""
+    _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds=1)
+
+
+@pytest.mark.slow
+def test_a_dead_workers_place_is_taken_by_a_fresh_one(tiny_sweep, tmp_path, monkeypatch):
+    """Four runs on two workers, the first one's worker dying while runs are queued: a third worker takes its
+    place (the default suite's test_a_dead_worker_fails_only_its_own_run covers a death in the same pool code with
+    nothing queued)."""
+    _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds=2)
 
 
 OVERRIDDEN = """
