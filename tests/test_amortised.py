@@ -8,13 +8,17 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from experiments.amortised import HeldOutSet, read_method, run_amortised, track_dir
-from experiments.config import AmortisedSpec, config_from_dict
+from experiments.amortised import HeldOutSet, dataset_curve, held_out_rounds, read_method, run_amortised, track_dir
+from experiments.config import config_from_dict
 
+# Two held-out conditions and K = 1 training condition: each one a constrained reference solve (0.5 s CPU); nested
+# sizes K (the dataset curve, each K charged its solves) are checked by hand in test_dataset_designs_by_hand.
+# tests/test_amortised_jobs.py draws from the same test-set stream (same name, ranges and master seed), so in one
+# pytest process its in-process runs find these optima solved.
 TINY = {
-    "name": "tiny", "test_size": 3, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1, 2],
+    "name": "tiny", "test_size": 2, "budget": 96, "methods": ["rl", "cmaes", "dataset"], "dataset_sizes": [1],
     "ranges": {"road_class": ["A", "B"], "speed": [10.0, 20.0]},
-    "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8]}},
+    "options": {"rl": {"n_envs": 4, "rollouts": 2, "net_arch": [8], "n_epochs": 2}},  # 2 PPO updates of 2 epochs
 }
 
 
@@ -35,12 +39,12 @@ def test_end_to_end_regret_nonnegative_and_budgets(tiny_run):
     cfg = tiny_run
     spec = cfg.amortised[0]
     test = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())
-    assert len(test["conditions"]) == 3
+    assert len(test["conditions"]) == 2
     for method in spec.methods:
         rec = read_method(cfg.out, spec, method, 0, cfg.master_seed)
         assert rec is not None and rec["error"] is None, rec and rec.get("traceback")
         for point in rec["curve"]:
-            assert len(point["regret"]) == 3
+            assert len(point["regret"]) == 2
             assert min(point["regret"]) >= -1e-6, (method, point)
         evals = [p["evaluations"] for p in rec["curve"]]
         assert evals == sorted(evals)
@@ -61,13 +65,47 @@ def test_dataset_is_charged_the_solver_and_held_out(tiny_run):
     spec = cfg.amortised[0]
     rec = read_method(cfg.out, spec, "dataset", 0, cfg.master_seed)
     test = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())
-    train = rec["train_conditions"]
-    assert len(train) == 2 and not any(c in test["conditions"] for c in train)
-    nfev = [qcar_gym.reference_for("ride", c).nfev for c in train]
-    assert [p["evaluations"] for p in rec["curve"]] == [nfev[0], nfev[0] + nfev[1]]
-    # K = 1: every test condition gets the single solved design
+    (train,) = rec["train_conditions"]
+    assert train not in test["conditions"]
+    solved = qcar_gym.reference_for("ride", train)
+    assert [p["evaluations"] for p in rec["curve"]] == [solved.nfev]
+    # K = 1: every test condition gets the single solved design (its regret recomputed at each condition)
     X = np.array(rec["designs"])
-    assert X.shape == (3, 4)
+    np.testing.assert_array_equal(X, np.tile(solved.x, (2, 1)))
+    for i, c in enumerate(test["conditions"]):
+        prob = qcar_gym.make_problem("ride", **c)
+        s = prob.objective("AW_seat")(solved.x) + test["penalty"] * prob.violation(solved.x)
+        assert rec["curve"][0]["regret"][i] == pytest.approx(float(s[0]) - test["optimum"][i], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("idw", [False, True], ids=["nearest", "idw"])
+def test_dataset_designs_by_hand(tmp_path, idw):
+    """``dataset``: the solved design of the nearest training condition; ``dataset-idw``: the inverse-distance
+    weighted mean of the 3 nearest ones' designs (normalised box coordinates); distances in condition coordinates
+    scaled to the ranges. Given conditions, optima and designs: nothing is solved."""
+    spec = _config(tmp_path, methods=["dataset-idw"], dataset_sizes=[2, 4], penalty=1.0, options={}).amortised[0]
+    conds = [{"m": 60.0, "speed": 12.0, "road_class": "B"}, {"m": 100.0, "speed": 18.5, "road_class": "B"}]
+    test = HeldOutSet(spec, conditions=conds, optima=[0.1, 0.2])
+    tm, ts = np.array([55.0, 95.0, 70.0, 104.0]), np.array([11.0, 19.0, 15.0, 12.0])
+    train = [{"m": m, "speed": s, "road_class": "B"} for m, s in zip(tm, ts)]
+    lo, hi = test.base.bounds.T
+    designs = lo + np.random.default_rng(0).random((4, 4)) * (hi - lo)
+    solved = [{"x": list(x), "fun": 0.0, "nfev": 100 + j} for j, x in enumerate(designs)]
+    curve, X, extra = dataset_curve(test, spec, train, solved, idw=idw)
+    assert [p["evaluations"] for p in curve] == [100 + 101, 100 + 101 + 102 + 103]  # K = 2, 4: nested, charged
+    assert extra == {"train_conditions": train, "solver_nfev": [100, 101, 102, 103]}
+    for i, c in enumerate(conds):
+        d = np.hypot((c["m"] - tm) / 60.0, (c["speed"] - ts) / 10.0)  # ranges: m 50-110 kg, speed 10-20 m/s
+        if not idw:
+            expect = designs[np.argmin(d)]
+        else:
+            near = np.argsort(d)[:3]
+            w = 1.0 / d[near]
+            expect = lo + (hi - lo) * (w @ ((designs[near] - lo) / (hi - lo))) / w.sum()
+        np.testing.assert_allclose(X[i], expect, rtol=1e-6)
+        prob = qcar_gym.make_problem("ride", **c)
+        s = prob.objective("AW_seat")(X[i]) + 1.0 * prob.violation(X[i])
+        assert curve[-1]["regret"][i] == pytest.approx(float(s[0]) - [0.1, 0.2][i], rel=1e-9, abs=1e-12)
 
 
 def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
@@ -79,17 +117,15 @@ def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
         a = read_method(cfg.out, spec, method, 0, cfg.master_seed)
         b = read_method(again.out, again.amortised[0], method, 0, again.master_seed)
         assert a["curve"] == b["curve"] and a["designs"] == b["designs"], method
-    # another master seed, another test set. Sets of ONE condition (each costs a reference solve): the draws are
-    # seeded by master seed and track name, not by the size, so it is the first condition of the set of three.
-    fields = {k: v for k, v in TINY.items() if k not in ("ranges", "options", "methods", "dataset_sizes")}
+    # another master seed, another test set. The candidates a test set is drawn from, before any is solved (the
+    # first round of held_out_rounds: as many as the set needs; each one would cost a reference solve), are
+    # seeded by master seed and track name; every candidate here has a feasible design, so they ARE the test set.
+    def candidates(master_seed):
+        return next(held_out_rounds(spec, master_seed))
 
-    def first_condition(master_seed):
-        return HeldOutSet(AmortisedSpec(**{**fields, "test_size": 1}, ranges=spec.ranges),
-                          master_seed=master_seed).conditions
-
-    first = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())["conditions"]
-    assert first_condition(cfg.master_seed) == first[:1]  # like is compared with like below
-    assert first_condition(4) != first[:1]
+    saved = json.loads((track_dir(cfg.out, spec) / "test_set.json").read_text())["conditions"]
+    assert candidates(cfg.master_seed) == saved  # like is compared with like below
+    assert candidates(cfg.master_seed + 1) != saved
 
 
 def test_report_section(tiny_run):
@@ -105,7 +141,7 @@ def test_report_section(tiny_run):
     ({"bogus": 1}, "unknown key"),
     ({"methods": ["rl", "nope"]}, "nope"),
     ({"methods": []}, "methods"),
-    ({"budget": 2}, "budget"),
+    ({"budget": 1}, "budget"),
     ({"dataset_sizes": [2, 1]}, "dataset_sizes"),
     ({"ranges": {"speed": [5.0, 20.0]}}, "speed"),
     ({"ranges": {"road_class": ["Z"]}}, "road_class"),

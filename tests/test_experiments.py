@@ -77,11 +77,12 @@ def _without_wall(rows: list[dict]) -> list[dict]:
 
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
-    """The tiny config run once end to end through the ``qcar`` command (in-process)."""
+    """The tiny config run once end to end through the ``qcar`` command (in-process), report without figures
+    (``qcar report`` drawing every figure of a sweep: tests/test_report_stats.py)."""
     tmp = tmp_path_factory.mktemp("tiny")
     out = tmp / "out"
     path = _write(tmp, TINY, out)
-    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1"])
+    status = qcar_main(["bench", "--config", str(path), "--no-progress", "--jobs", "1", "--no-figures"])
     return path, out, status
 
 
@@ -192,11 +193,10 @@ def test_tiny_sweep_writes_summary_traces_metadata_and_report(tiny_sweep):
     env = json.loads((out / "environment.json").read_text())
     assert env["packages"]["numpy"] == np.__version__ and env["cpu_count"] >= 1
     text = (out / "report.md").read_text()
-    for heading in ("Table 1", "Fixed-budget", "ERT", "Rank-sum", "Wall time"):
+    for heading in ("Table 1", "Fixed-budget", "ERT", "Rank-sum", "Wall time", "Aggregate over problems"):
         assert heading in text
-    for png in ("mixed-convergence.png", "mixed-ecdf.png", "HA-convergence.png", "HA-ecdf.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert f"]({png})" in text
+    # --no-figures: no figure drawn or linked (figures: tests/test_report_stats.py)
+    assert not list(out.glob("*.png")) and ".png" not in text
     assert "| Classic lower | classic | 2500 | 131.59 | 16000 | 980 |" in text
 
 
@@ -225,9 +225,13 @@ def test_same_master_seed_same_summary(tiny_sweep, tmp_path):
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "again"))
     runner.run_sweep(config, progress=False)
     assert _without_wall(_rows(tmp_path / "again")) == _without_wall(_rows(out))
-    other = config.replace(master_seed=config.master_seed + 1, out=str(tmp_path / "other"))
+    # another master seed: other seeds (one run of it is enough to see its row's seed change)
+    other = cfg.with_overrides(config.replace(master_seed=config.master_seed + 1), optimizers=["random"],
+                               objectives=["mixed"], seeds=1, out=str(tmp_path / "other"))
     runner.run_sweep(other, progress=False)
-    assert [r["seed"] for r in _rows(tmp_path / "other")] != [r["seed"] for r in _rows(out)]
+    (row,) = _rows(tmp_path / "other")
+    (same_run,) = [r for r in _rows(out) if (r["problem"], r["optimizer"], r["seed_index"]) == ("mixed", "random", "0")]
+    assert row["seed"] != same_run["seed"] and row["best_f"] != same_run["best_f"]
 
 
 def test_failing_optimiser_is_recorded_not_fatal(tmp_path, broken_method):
@@ -258,8 +262,9 @@ def test_exit_status_is_capped():
 
 @pytest.mark.slow
 def test_process_pool_matches_in_process(tiny_sweep, tmp_path):
-    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the rows of a --jobs 2 sweep,
-    its suspects rerun in fresh pools, with the in-process ones.)"""
+    """(In the default suite test_a_dead_worker_fails_only_its_own_run compares the random-search row of a
+    --jobs 2 sweep, run beside a worker that died, with the in-process one; this one has every run of the tiny
+    config, CMA-ES included, on a healthy pool.)"""
     _, out, _ = tiny_sweep
     config = cfg.read_saved_config(out).replace(out=str(tmp_path / "pool"))
     res = runner.run_sweep(config, jobs=2, progress=False)
@@ -327,7 +332,7 @@ def test_fixed_budgets():
 def test_report_command_rewrites_report(tiny_sweep, capsys):
     _, out, _ = tiny_sweep
     (out / "report.md").unlink()
-    assert qcar_main(["report", str(out), "--no-figures"]) == 0  # the tables; the tiny sweep's test has figures
+    assert qcar_main(["report", str(out), "--no-figures"]) == 0  # the tables; figures: test_report_stats.py
     text = (out / "report.md").read_text()
     assert "Fixed-budget" in text and ".png" not in text
     assert qcar_main(["report", str(out / "nowhere")]) == 64  # EX_USAGE
@@ -357,30 +362,41 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in capsys.readouterr().err
 
 
-def execute_or_die(run, out_dir):
-    """A run whose worker process dies (as if killed or out of memory) for one run, the real run otherwise."""
-    import os
+def _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds: int) -> None:
+    """The tiny config's random-search runs (seeds keyed by labels: the tiny sweep's ones) on 2 spawned workers,
+    the worker of the (mixed, random, seed 0) run dying: that run alone fails; every other run, in the pool or on
+    a fresh worker that took the dead one's place, gives the in-process row. Random search only: importing cma
+    costs each spawned worker 1.5 s CPU."""
+    from a_workers import execute_or_die  # pickled by name: the workers import that light module
 
-    if run.optimizer.name == "random" and run.seed_index == 0 and run.problem.objective == "mixed":
-        os._exit(3)
-    return runner.execute_run(run, out_dir)
-
-
-def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
     config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
-    monkeypatch.setattr(runner, "execute_run", execute_or_die)  # pickled by name: the workers import this module
+    config = cfg.with_overrides(config, optimizers=["random"], seeds=seeds)
+    monkeypatch.setattr(runner, "execute_run", execute_or_die)
     res = runner.run_sweep(config, jobs=2, progress=False)
     rows = _rows(tmp_path / "out")
     failed = [r for r in rows if r["error"]]
     assert res.n_failed == 1 and len(failed) == 1
     assert (failed[0]["optimizer"], failed[0]["seed_index"], failed[0]["problem"]) == ("random", "0", "mixed")
     assert "BrokenProcessPool" in failed[0]["error"]
-    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 8
-    # every other run, in the pool or rerun in a fresh one, gives the in-process sweep's row (same config)
+    assert all(r["best_f"] for r in rows if not r["error"]) and len(rows) == 2 * seeds
     key = ("problem", "optimizer", "seed_index")
     in_process = {tuple(r[k] for k in key): r for r in _without_wall(_rows(tiny_sweep[1]))}
     ok = [r for r in _without_wall(rows) if not r["error"]]
-    assert len(ok) == 7 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
+    assert len(ok) == 2 * seeds - 1 and all(r == in_process[tuple(r[k] for k in key)] for r in ok)
+
+
+def test_a_dead_worker_fails_only_its_own_run(tiny_sweep, tmp_path, monkeypatch):
+    """Two runs on two workers (the least that takes the pool): the dead worker's run fails, the other one is
+    the in-process run. A fresh worker replacing the dead one for queued runs: the slow variant below."""
+    _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds=1)
+
+
+@pytest.mark.slow
+def test_a_dead_workers_place_is_taken_by_a_fresh_one(tiny_sweep, tmp_path, monkeypatch):
+    """Four runs on two workers, the first one's worker dying while runs are queued: a third worker takes its
+    place (the default suite's test_a_dead_worker_fails_only_its_own_run covers a death in the same pool code with
+    nothing queued)."""
+    _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds=2)
 
 
 OVERRIDDEN = """
@@ -423,7 +439,9 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     monkeypatch.setattr(problem_module.Problem, "solve_reference", no_solving)
     row = runner.execute_run(runner.plan_runs(config)[0], out)
     assert row["error"] is None and row["f_ref"] == saved[prob.fingerprint()]["SD"]["fun"]
-    report.write_report(out)
+    # and so does the report (tables only: figures are tested elsewhere): its reference row is the saved optimum
+    text = report.write_report(out, figures=False).read_text()
+    assert f"| SD | reference optimum | {sd['x'][0]:.6g} | {sd['x'][1]:.6g} |" in text
 
 
 def test_report_table1_gives_metric_units(tiny_sweep):
