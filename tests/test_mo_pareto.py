@@ -110,9 +110,12 @@ def test_shipped_paper_fronts_are_used_without_computation(prob, monkeypatch):
 
 
 def test_paper_fronts_against_reference_solver_and_dense_sampling(prob):
+    # 10 000 designs, each coordinate on its lower face, its upper face or uniform inside (1/3 each: the fronts'
+    # designs sit on faces)
     rng = np.random.default_rng(12345)
     lo, hi = prob.bounds.T
-    X = lo + rng.random((20000, 4)) * (hi - lo)
+    U, pick = rng.random((10000, 4)), rng.integers(0, 3, (10000, 4))
+    X = lo + np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U)) * (hi - lo)
     M = prob.metrics(X)
     for pair in pareto.PAPER_PAIRS:
         front = reference_front(prob, pair)
@@ -124,8 +127,10 @@ def test_paper_fronts_against_reference_solver_and_dense_sampling(prob):
         # the anchors are the reference solver's optima of each objective
         assert a.min() == pytest.approx(prob.reference(pair[0]).fun, rel=1e-9)
         assert b.min() == pytest.approx(prob.reference(pair[1]).fun, rel=1e-9)
-        # certified: no sampled design satisfies a point's constraint and beats it (either direction)
+        # certified: no sampled design satisfies a point's constraint and beats it (either direction), and the
+        # sample comes within 10 % of every point (measured: at most 5.3 %; 20 000 uniform designs: up to 21 %)
         Sa, Sb = M[pair[0]], M[pair[1]]
+        assert max(np.min(np.maximum(Sa / fa - 1, Sb / fb - 1)) for fa, fb in front.F) < 0.10, pair
         for ai, bi in front.F:
             assert not np.any((Sb <= bi) & (Sa < ai * (1 - 1e-9))), (pair, ai, bi)
             assert not np.any((Sa <= ai) & (Sb < bi * (1 - 1e-9))), (pair, ai, bi)

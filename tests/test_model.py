@@ -70,9 +70,11 @@ def test_step_metrics_match_solve_ivp(paper, n_designs, T):
             assert fast[k][i] == pytest.approx(ref[k], rel=1e-6), k
 
 
-# 1 s of an ISO road through solve_ivp (8 s on the 2-core machine) runs with -m slow; the default suite integrates 0.2 s
-# (200 road samples, each a kink of the first-order hold).
-@pytest.mark.parametrize("T", [0.2, pytest.param(1.0, marks=pytest.mark.slow)])
+# solve_ivp through an ISO road (every sample a kink of the first-order hold) is slow: 0.2 s of road costs ~1.5 CPU-s,
+# 1 s ~8. Both run with -m slow; by default the sampled response on roads is checked against the modal recursion
+# (test_modal_road_metrics_match_sampled_response, two exact methods) and the step response against solve_ivp.
+@pytest.mark.slow
+@pytest.mark.parametrize("T", [0.2, 1.0])
 def test_sampled_response_matches_solve_ivp_on_random_road(T):
     p = make_params(T=T)
     road = ISO8608Road(road_class="D", speed=15.0, seed=3)

@@ -33,8 +33,7 @@ def test_mixed_objective_is_the_global_criterion(prob):
     np.testing.assert_allclose(prob.objective("CF")(X), m["CF"], rtol=1e-14)
 
 
-# Re-deriving CF's minimum costs ~20 CPU-s, SMA's and the mixed optimum ~1 s more (measured on the 2-core machine):
-# they run with -m slow; the dense-sample test below still checks CF's and J_mixed's cached values in the default suite.
+# Re-deriving the cached optima (CF's alone costs ~20 CPU-s) runs with -m slow.
 @pytest.fixture(scope="module")
 def rederived(prob):
     """The reference solver run now (no cache) on the ideal point's smooth terms, in one call: one shared grid and
@@ -48,7 +47,10 @@ def rederived_others(prob):
     return prob.solve_references(["SMA", "mixed"])
 
 
-@pytest.mark.parametrize("key", [pytest.param(k, marks=pytest.mark.slow) if k == "CF" else k for k in MIXED_TERMS])
+# ~1.3 CPU-s for the three smooth terms: slow too. By default the cached ideal point is checked against a dense sample
+# (below) and the solver on the paper problem by tests/test_reference.py::test_minimum_just_off_a_face_not_missed.
+@pytest.mark.slow
+@pytest.mark.parametrize("key", MIXED_TERMS)
 def test_ideal_point_rederived_matches_cache(prob, rederived, key):
     """Re-derive every individual minimum with the reference solver; the shipped cache must agree."""
     fresh = prob.solve_reference(key) if key == "CF" else rederived[key]
