@@ -217,11 +217,18 @@ class RideProblem(ParamsDesignBox):
     def reference(self, name: str = "AW_seat") -> ReferenceResult:
         """Best FEASIBLE design of one objective (deterministic; :func:`qcar_gym.reference.
         constrained_reference_minimum`), solved once per problem fingerprint in this process (or taken from
-        references imported with :func:`qcar_gym.problem.import_references`)."""
+        references imported with :func:`qcar_gym.problem.import_references`). ``AW_seat`` at one of the shipped
+        dataset's 150 conditions (same fingerprint: parameters, condition and solver version) is that row's
+        design, as :func:`qcar_gym.reference_for` gives it; a row without a feasible design raises ``ValueError``
+        as the solver does."""
         key = self._key(name)
         res = known_reference(self.fingerprint(), key)  # solved before, or imported (import_references)
         if res is None:
-            res = remember_reference(self.fingerprint(), key, self.solve_reference(key))
+            from .conditions import _shipped_reference  # the shipped dataset's row, or None
+
+            shipped = _shipped_reference(self, key)
+            res = remember_reference(self.fingerprint(), key, shipped if shipped is not None
+                                     else self.solve_reference(key))
         return res
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:

@@ -196,3 +196,26 @@ def test_per_row_conditions_reach_the_ill_conditioned_fallback(name, monkeypatch
         want = (single.evaluate if name == "ride" else single.metrics)(X[i:i + 1])
         for k, v in want.items():  # fallback vs modal closed form: agree to the fallback's accuracy
             assert _rel(got[k][i:i + 1], v) <= (1e-6 if name == "paper" else 1e-8), (k, i)
+
+
+def test_ride_reference_at_a_shipped_condition_is_the_datasets_row(monkeypatch):
+    """AW_seat at a condition of the shipped grid is read, not solved: the same design and value as the dataset's
+    row (reference_for); a row without a feasible design raises as the solver does; SD_rms is not in the dataset."""
+    import qcar_gym.problem as problem_module
+    from qcar_gym.dataset import shipped_dataset
+
+    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference",
+                        lambda self, name, **kw: pytest.fail(f"{name} solved at a shipped condition"))
+    d = shipped_dataset("ride")
+    row = (d.columns["m"] == 80.0) & (d.columns["speed"] == 30.0) & (d.columns["road_class"] == "B")
+    i = int(np.flatnonzero(row)[0])
+    assert d.columns["feasible"][i]
+    ref = qcar_gym.make_problem("ride", m=80.0, speed=30.0, road_class="B").reference("AW_seat")
+    np.testing.assert_array_equal(ref.x, [d.columns[k][i] for k in ("k_c", "c_c", "k_s", "c_s")])
+    assert ref.fun == d.columns["objective"][i]
+    assert ref is qcar_gym.reference_for("ride", {"m": 80.0, "speed": 30.0, "road_class": "B"})
+    with pytest.raises(ValueError, match="no feasible design"):
+        qcar_gym.make_problem("ride", m=80.0, speed=30.0, road_class="E").reference("AW_seat")
+    with pytest.raises(pytest.fail.Exception, match="SD_rms solved"):
+        qcar_gym.make_problem("ride", m=80.0, speed=30.0, road_class="B").reference("SD_rms")

@@ -63,8 +63,9 @@ def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeyp
         np.testing.assert_array_equal(res.x, data[prob.fingerprint()][key]["x"])
     with pytest.raises(AssertionError, match="solved again"):  # what was not imported is not there
         again.reference("TD_rms")
-    # An entry only serves the problem it was solved for: another scenario has another fingerprint.
-    other = qcar_gym.make_problem("ride", road_class="B", speed=20.0)
+    # An entry only serves the problem it was solved for: another scenario has another fingerprint (off the shipped
+    # dataset's grid of speeds, whose AW_seat rows would serve it without a solve)
+    other = qcar_gym.make_problem("ride", road_class="B", speed=22.0)
     assert other.fingerprint() != prob.fingerprint()
     with pytest.raises(AssertionError, match="solved again"):
         other.reference("AW_seat")
