@@ -542,7 +542,7 @@ def _legacy_reference_minimum(
 
 
 #: Version of :func:`constrained_reference_minimum` (part of the ride problem's fingerprint). 2: a 9^4 grid (was
-#: 11^4: the same feasibility and optima, to 5e-12, at the 150 shipped and 240 random ride conditions) and answers
+#: 11^4: the same feasibility and optima, to 3e-11, at the 150 shipped and 240 random ride conditions) and answers
 #: feasible with a margin (:data:`FEASIBILITY_MARGIN`).
 CONSTRAINED_SOLVER_VERSION = 2
 
@@ -620,7 +620,8 @@ def constrained_reference_minimum(
         res = _minimize(
             lambda u: stencil(u)[0] / scale, u0, jac=lambda u: stencil(u)[1] / scale, method="SLSQP",
             bounds=[(0.0, 1.0)] * d,
-            constraints=[{"type": "ineq", "fun": lambda u: -stencil(u)[2] - margin, "jac": lambda u: -stencil(u)[3]}],
+            constraints=[{"type": "ineq", "fun": lambda u: -stencil(u)[2] - margin,
+                          "jac": lambda u: -stencil(u)[3]}],
             options=dict(ftol=1e-15, maxiter=maxiter),
         )
         u = np.clip(res.x, 0.0, 1.0)
