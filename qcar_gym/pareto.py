@@ -370,7 +370,9 @@ def reference_front(prob, pair, *, options: FrontOptions = FrontOptions(), progr
 def write_front_cache(path=None, problems=tuple(SHIPPED_PAIRS), options: FrontOptions = FrontOptions(),
                       progress=print) -> str:
     """Recompute the shipped fronts of ``problems`` (names of :data:`SHIPPED_PAIRS`, default scenarios) and write
-    them into the package's front file (or ``path``), keeping the entries of the problems not recomputed."""
+    them into the package's front file (or ``path``), keeping the entries of the problems not recomputed. A
+    recomputed problem's older entries go: those of its fingerprint (other options or front version) and those of
+    an earlier fingerprint of it (a changed solver version or preset), recognised by holding the same pairs."""
     from .problems import make_problem
 
     unknown = sorted(set(problems) - set(SHIPPED_PAIRS))
@@ -386,7 +388,7 @@ def write_front_cache(path=None, problems=tuple(SHIPPED_PAIRS), options: FrontOp
             entry[_pair_key(pair)] = front.to_json()
             if progress is not None:
                 progress(f"{name} {_pair_key(pair)}: {front.F.shape[0]} points, {front.nfev} evaluations")
-        stale = [k for k in data if k.split("|")[0] == prob.fingerprint()]
+        stale = [k for k, v in data.items() if k.split("|")[0] == prob.fingerprint() or set(v) == set(entry)]
         for k in stale:
             del data[k]
         data[_cache_key(prob, (), options)] = entry

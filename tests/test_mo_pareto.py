@@ -143,6 +143,30 @@ def test_front_pair_validated(prob):
         reference_front(prob, ("HA", "XX"))
 
 
+def test_write_front_cache_replaces_a_problems_older_entries_and_keeps_the_others(tmp_path, monkeypatch):
+    """Recomputing the ride front drops its entries under an earlier fingerprint (an older solver version) and under
+    its own with other options, writes the new one and keeps the paper's (compute_front stubbed: no solve)."""
+    import json
+
+    ride = qcar_gym.make_problem("ride")
+    pair = pareto.RIDE_PAIRS[0]
+    made = pareto.Front(pair=pair, F=np.array([[1.0, 2.0], [2.0, 1.0]]), X=np.zeros((2, 4)), nfev=7)
+    monkeypatch.setattr(pareto, "compute_front", lambda prob, p, options: made)
+    ride_key = ",".join(pair)
+    path = tmp_path / "fronts.json"
+    path.write_text(json.dumps({
+        "0123456789abcdef|v2|30,11,3,3,4": {ride_key: {"old": "ride, another fingerprint"}},
+        f"{ride.fingerprint()}|v1|5,5,1,1,1": {ride_key: {"old": "ride, other options"}},
+        "fedcba9876543210|v2|30,11,3,3,4": {"HA,SD": {"kept": "paper"}, "HA,TD": {}, "CF,HA": {}},
+    }))
+    pareto.write_front_cache(path, problems=("ride",), progress=None)
+    data = json.loads(path.read_text())
+    assert sorted(data) == sorted(["fedcba9876543210|v2|30,11,3,3,4",
+                                   f"{ride.fingerprint()}|v{pareto.FRONT_VERSION}|30,11,3,3,4"])
+    assert data[f"{ride.fingerprint()}|v{pareto.FRONT_VERSION}|30,11,3,3,4"][ride_key] == made.to_json()
+    assert data["fedcba9876543210|v2|30,11,3,3,4"]["HA,SD"] == {"kept": "paper"}
+
+
 @pytest.mark.slow
 def test_shipped_front_regenerates(prob):
     fresh = pareto.compute_front(prob, ("HA", "SD"))
