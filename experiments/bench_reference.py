@@ -79,8 +79,8 @@ def constrained() -> None:
         prob = qcar_gym.make_problem(name, **kw)
         new, t_new = timed(prob.solve_reference, key)
         old, t_old = timed(lambda: prob.solve_reference(key, grid=11))
-        print(f"{label:22} {t_new:9.2f} {t_old:10.2f} {t_old / t_new:8.1f}  {new.fun:.10g} ({new.fun / old.fun - 1:+.1e})",
-              flush=True)
+        rel = new.fun / old.fun - 1
+        print(f"{label:22} {t_new:9.2f} {t_old:10.2f} {t_old / t_new:8.1f}  {new.fun:.10g} ({rel:+.1e})", flush=True)
         if name == "ride":
             times.append(t_new)
     print(f"ride: {min(times):.2f}-{max(times):.2f} CPU s per condition (version 2)")

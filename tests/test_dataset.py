@@ -10,6 +10,7 @@ import pytest
 import qcar_gym
 from qcar_gym.dataset import Sampling, build_dataset, read_dataset, shipped_dataset
 from tolerances import STORED_G_ATOL
+from sampling import face_or_inside
 
 DESIGN = ("k_c", "c_c", "k_s", "c_s")
 
@@ -119,9 +120,7 @@ def test_shipped_ride_dataset_is_its_documented_grid_and_optimal():
     # each coordinate on its lower face, its upper face or uniform inside (1/3 each: optima sit on faces). Measured:
     # the best feasible sample is within 0.3-9 % of each row's optimum (3 000 uniform designs: 12-18 %, and none
     # feasible at one feasible row)
-    rng = np.random.default_rng(0)
-    U, pick = rng.random((1500, 4)), rng.integers(0, 3, (1500, 4))
-    X = b[:, 0] + np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U)) * (b[:, 1] - b[:, 0])
+    X = face_or_inside(b, 1500, np.random.default_rng(0))
     rows = list(range(0, 150, 13))
     n = len(X)
     XX = np.tile(X, (len(rows), 1))

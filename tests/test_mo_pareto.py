@@ -7,6 +7,7 @@ import qcar_gym
 from qcar_gym import pareto
 from qcar_gym.pareto import FrontOptions, epsilon_front, nondominated_mask, reference_front
 from tolerances import STORED_G_ATOL, STORED_RTOL
+from sampling import face_or_inside
 
 
 @pytest.fixture(scope="module")
@@ -112,11 +113,7 @@ def test_shipped_paper_fronts_are_used_without_computation(prob, monkeypatch):
 def test_paper_fronts_against_reference_solver_and_dense_sampling(prob):
     # 10 000 designs, each coordinate on its lower face, its upper face or uniform inside (1/3 each: the fronts'
     # designs sit on faces)
-    rng = np.random.default_rng(12345)
-    lo, hi = prob.bounds.T
-    U, pick = rng.random((10000, 4)), rng.integers(0, 3, (10000, 4))
-    X = lo + np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U)) * (hi - lo)
-    M = prob.metrics(X)
+    M = prob.metrics(face_or_inside(prob.bounds, 10000, np.random.default_rng(12345)))
     for pair in pareto.PAPER_PAIRS:
         front = reference_front(prob, pair)
         a, b = front.F.T
@@ -205,11 +202,7 @@ def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_samp
     assert b.min() == pytest.approx(ride.reference(pair[1]).fun, rel=1e-9)
     # each coordinate on its lower face, its upper face or uniform inside (1/3 each: the front's designs sit on
     # faces); 20 000 designs, about 3 500 of them feasible (50 000 uniform ones hold about 2 200)
-    rng = np.random.default_rng(2024)
-    U, pick = rng.random((20000, 4)), rng.integers(0, 3, (20000, 4))
-    U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
-    lo, hi = ride.bounds.T
-    X = lo + U * (hi - lo)
+    X = face_or_inside(ride.bounds, 20000, np.random.default_rng(2024))
     ok = (ride.constraint_function()(X) <= 0).all(axis=1)
     M = ride.evaluate(X[ok])
     Sa, Sb = M[pair[0]], M[pair[1]]

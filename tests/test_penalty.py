@@ -14,6 +14,7 @@ import qcar_gym
 from qcar_gym import penalty
 from qcar_gym.dataset import dataset_penalty, read_dataset
 from qcar_gym.robust import MassDistribution
+from sampling import face_or_inside
 
 CHEAP = MassDistribution(nodes=2, worst_points=2)  # 4 masses per design (as in test_robust_env)
 
@@ -55,10 +56,7 @@ def test_default_weight_is_exact_on_a_denser_sample(label, n):
     check in tests/test_ride_env.py)."""
     prob, key = _problems()[label]
     f_star = prob.reference(key).fun
-    rng = np.random.default_rng(11)
-    U, pick = rng.random((n, 4)), rng.integers(0, 3, (n, 4))
-    U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
-    X = prob.bounds[:, 0] + U * np.ptp(prob.bounds, axis=1)
+    X = face_or_inside(prob.bounds, n, np.random.default_rng(11))
     f, v = prob.objective(key)(X), prob.violation(X)
     assert (f + prob.default_penalty(key) * v).min() >= f_star * (1 - 1e-12)
     assert ((f < f_star) & (v > 0)).any()

@@ -14,6 +14,7 @@ from qcar_gym.reference import FEASIBILITY_MARGIN
 from qcar_gym.roads import ISO8608_GD0
 from qcar_gym.simulate import simulate
 from qcar_gym.stationary import lyapunov_metrics, road_velocity_density, stationary_metrics
+from sampling import face_or_inside
 
 METRICS = ("AW_seat", "AW_head", "HA_rms", "SMA_rms", "SD_rms", "TD_rms", "DTL")
 
@@ -245,11 +246,7 @@ def test_reference_is_feasible_and_not_beaten_by_dense_feasible_sampling(prob):
     assert prob.evaluate(best.x)["AW_seat"][0] == pytest.approx(best.fun, rel=1e-15)
     # Optima of box problems often sit on faces: each coordinate is at its lower bound, its upper bound or
     # uniform inside with probability 1/3 each (nothing here knows where the reference is).
-    rng = np.random.default_rng(21)
-    U = rng.random((30_000, 4))  # about 5 000 feasible; the best of them within 0.4% of the optimum
-    pick = rng.integers(0, 3, (30_000, 4))
-    U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
-    X = prob.bounds[:, 0] + U * np.ptp(prob.bounds, axis=1)
+    X = face_or_inside(prob.bounds, 30_000, np.random.default_rng(21))  # about 5 000 feasible, best within 0.4 %
     m, g = prob.evaluate(X), prob.constraints(X)
     ok = (g["rattle"] <= 0) & (g["road_holding"] <= 0)
     sampled = m["AW_seat"][ok].min()

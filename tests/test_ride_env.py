@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import qcar_gym
 from qcar_gym.envs.spaces import action_to_design
+from sampling import face_or_inside
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
 
@@ -51,10 +52,7 @@ def test_default_penalty_makes_the_constrained_optimum_the_best_reward(prob):
     P = prob.default_penalty("AW_seat")
     # 10 000 designs (as tests/test_penalty.py's denser sample): 4 infeasible ones beat f* without the penalty, the
     # best penalised infeasible one is 1.13 f* with it
-    rng = np.random.default_rng(4)
-    U, pick = rng.random((10_000, 4)), rng.integers(0, 3, (10_000, 4))
-    U = np.where(pick == 0, 0.0, np.where(pick == 1, 1.0, U))
-    X = prob.bounds[:, 0] + U * np.ptp(prob.bounds, axis=1)
+    X = face_or_inside(prob.bounds, 10_000, np.random.default_rng(4))
     f, v = prob.objective("AW_seat")(X), prob.violation(X)  # each evaluated once, used by both checks
     assert (f + P * v).min() >= best.fun
     # and the penalty matters: some infeasible designs have a smaller objective than the optimum
