@@ -66,24 +66,39 @@ def main() -> None:
 
 
 def constrained() -> None:
-    """Constrained solver version 2 (9^4 grid) against version 1's 11^4 grid, CPU seconds in the same run."""
+    """Constrained solver version 2 (9^4 grid) against version 1's 11^4 grid, CPU seconds in the same run: each ride
+    condition cold (no grid kept in the process) and warm (the same driver mass solved before at another road: the
+    ride problem keeps the grid's unit-density variances per parameter set, so only the polish is left)."""
+    from qcar_gym.ride import clear_grid_cache
+
     cases = [("ride m=65 C 25 m/s", "ride", dict(), "AW_seat"),
              ("ride m=95 B 15 m/s", "ride", dict(m=95.0, road_class="B", speed=15.0), "AW_seat"),
              ("ride m=50 A 35 m/s", "ride", dict(m=50.0, road_class="A", speed=35.0), "AW_seat"),
              ("ride m=110 C 10 m/s", "ride", dict(m=110.0, road_class="C", speed=10.0), "AW_seat"),
              ("robust (21 masses)", "robust", dict(), "AW_seat_mean")]
     qcar_gym.make_problem("ride").solve_reference("AW_seat")  # imports and first-call costs out of the timings
-    print(f"\n{'constrained':22} {'v2 CPU s':>9} {'11^4 CPU s':>10} {'speed-up':>8}  v2 optimum (v2/11^4 - 1)")
-    times = []
+    print(f"\n{'constrained':22} {'v2 cold':>8} {'v2 warm':>8} {'11^4':>8} {'speed-up':>8}  v2 optimum (v2/11^4 - 1)"
+          "\n(CPU s; warm: the same mass solved before on another road)")
+    cold, warm = [], []
     for label, name, kw, key in cases:
         prob = qcar_gym.make_problem(name, **kw)
+        clear_grid_cache()
         new, t_new = timed(prob.solve_reference, key)
+        t_warm = float("nan")
+        if name == "ride":
+            other = prob.with_conditions(road_class="A" if prob.scenario.road_class != "A" else "B", speed=10.0)
+            clear_grid_cache()
+            other.solve_reference(key)  # keeps this mass's grid
+            again, t_warm = timed(prob.solve_reference, key)
+            assert again.fun == new.fun, (again.fun, new.fun)
+            cold.append(t_new)
+            warm.append(t_warm)
         old, t_old = timed(lambda: prob.solve_reference(key, grid=11))
         rel = new.fun / old.fun - 1
-        print(f"{label:22} {t_new:9.2f} {t_old:10.2f} {t_old / t_new:8.1f}  {new.fun:.10g} ({rel:+.1e})", flush=True)
-        if name == "ride":
-            times.append(t_new)
-    print(f"ride: {min(times):.2f}-{max(times):.2f} CPU s per condition (version 2)")
+        print(f"{label:22} {t_new:8.2f} {t_warm:8.2f} {t_old:8.2f} {t_old / t_new:8.1f}  {new.fun:.10g} ({rel:+.1e})",
+              flush=True)
+    print(f"ride: {min(cold):.2f}-{max(cold):.2f} CPU s per condition cold, {min(warm):.2f}-{max(warm):.2f} warm "
+          "(version 2)")
 
 
 def unconstrained(args) -> None:

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import errno
+import functools
 import hashlib
 import io
 import json
@@ -427,14 +428,21 @@ def read_summary(path: str | pathlib.Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def environment() -> dict:
-    """Package versions, Python and machine description, command line and UTC time."""
-    versions = {}
+@functools.cache
+def _package_versions() -> tuple[tuple[str, str | None], ...]:
+    # read once per process: each metadata lookup scans site-packages (about 4 ms for the eleven)
+    out = []
     for name in _VERSIONED:
         try:
-            versions[name] = metadata.version(name)
+            out.append((name, metadata.version(name)))
         except metadata.PackageNotFoundError:
-            versions[name] = None
+            out.append((name, None))
+    return tuple(out)
+
+
+def environment() -> dict:
+    """Package versions, Python and machine description, command line and UTC time."""
+    versions = dict(_package_versions())
     return {"time_utc": datetime.now(UTC).isoformat(timespec="seconds"), "argv": sys.argv,
             "python": sys.version, "platform": platform.platform(), "machine": platform.machine(),
             "processor": platform.processor(), "cpu_count": os.cpu_count(), "packages": versions}

@@ -37,6 +37,19 @@ def _version() -> str:
         return __version__
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: reads the installed version only when asked (a metadata lookup costs milliseconds on every
+    parse otherwise)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show the program's version number and exit"):
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser._print_message(f"qcar-gym {_version()}\n", sys.stdout)
+        parser.exit()
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with qcar's usage exit status (argparse's own is 2, a valid count of failed runs)."""
 
@@ -146,7 +159,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="qcar", description=DESCRIPTION)
-    parser.add_argument("--version", action="version", version=f"qcar-gym {_version()}")
+    parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("evaluate", help="every metric of one design, with units (paper: step road; ride: "

@@ -552,11 +552,15 @@ CONSTRAINED_SOLVER_VERSION = 2
 FEASIBILITY_MARGIN = 1e-12
 
 
+#: Grid points per axis of :func:`constrained_reference_minimum` (version 2).
+CONSTRAINED_SOLVER_GRID = 9
+
+
 def constrained_reference_minimum(
     fg: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
     bounds: np.ndarray,
     *,
-    grid: int = 9,
+    grid: int = CONSTRAINED_SOLVER_GRID,
     starts: int = 4,
     step: float = 1e-6,
     maxiter: int = 200,

@@ -31,10 +31,12 @@ from .iso2631 import comfort_labels
 from .model import as_designs
 from .params import DESIGN_NAMES, PARAM_FIELDS, Params, ParamsDesignBox, make_params
 from .problem import known_reference, remember_reference
-from .penalty import exact_penalty
-from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
+from .penalty import PENALTY_GRID, exact_penalty
+from .reference import (CONSTRAINED_SOLVER_VERSION, CONSTRAINED_SOLVER_GRID, ReferenceResult, constrained_metric_minimum,
+                        unit_grid, unit_to_box)
 from .roads import ISO8608_GD0, ISO8608Road
-from .stationary import N0, STATIONARY_METRICS, UNITS, road_velocity_density, stationary_metrics
+from .stationary import (N0, STATIONARY_METRICS, UNITS, road_velocity_density, scaled_metrics, stationary_metrics,
+                         unit_variances)
 from .weighted import WeightedResponse, weighted_response
 
 #: Constraint names of the ride problem (``<= 0`` feasible), in the column order of ``constraint_function``.
@@ -145,7 +147,10 @@ class RideProblem(ParamsDesignBox):
         if last is not None and last[0].shape == X.shape and np.array_equal(last[0], X) and _same(last[2], c):
             return last[1]
         if c is None:
-            m = stationary_metrics(self.params, X, self.scenario.q)
+            unit = _grid_unit_variances(self.params, X)
+            if unit is None:
+                unit = unit_variances(self.params, X)
+            m = scaled_metrics(self.params, unit, self.scenario.q)
         else:
             # road class and speed only scale the road-velocity density: one q per row
             gd0 = np.array([ISO8608_GD0[k] for k in c["road_class"]])
@@ -258,6 +263,44 @@ class RideProblem(ParamsDesignBox):
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
+#: Full-factorial grids of the box whose unit-density variances are kept per parameter set (driver mass
+#: included) for the life of the process: the constrained reference solver's and the exact-penalty rule's. Road
+#: class and speed only scale the variances (:func:`qcar_gym.stationary.unit_variances`), so every condition with
+#: the same parameters reuses them: a reference solve costs its polish only, a dataset of many roads per mass one
+#: grid per mass.
+CACHED_GRIDS: tuple[int, ...] = (CONSTRAINED_SOLVER_GRID, PENALTY_GRID)
+
+
+@functools.lru_cache(maxsize=8)
+def _grid_designs(bounds: tuple[tuple[float, float], ...], grid: int) -> np.ndarray:
+    X = unit_to_box(unit_grid(len(bounds), grid), np.asarray(bounds, dtype=float))
+    X.setflags(write=False)
+    return X
+
+
+@functools.lru_cache(maxsize=64)  # 64 parameter sets x 6 561 designs x 6 variances: 20 MB at most
+def _grid_variances(params: Params, grid: int) -> dict[str, np.ndarray]:
+    var = unit_variances(params, np.array(_grid_designs(params.bounds, grid)))
+    for v in var.values():
+        v.setflags(write=False)
+    return var
+
+
+def clear_grid_cache() -> None:
+    """Forget the kept grid variances (:data:`CACHED_GRIDS`; for timings and memory)."""
+    _grid_designs.cache_clear()
+    _grid_variances.cache_clear()
+
+
+def _grid_unit_variances(params: Params, X: np.ndarray) -> dict[str, np.ndarray] | None:
+    """The kept unit-density variances when ``X`` (validated) is one of :data:`CACHED_GRIDS` of ``params``' box, in
+    its order; else ``None``."""
+    for grid in CACHED_GRIDS:
+        if X.shape[0] == grid ** X.shape[1] and np.array_equal(X, _grid_designs(params.bounds, grid)):
+            return _grid_variances(params, grid)
+    return None
+
+
 def _same(a: dict | None, b: dict | None) -> bool:
     """Whether two per-row condition dicts (or ``None``) are equal."""
     if a is None or b is None:
@@ -288,4 +331,5 @@ def make_ride_problem(road_class: str = "C", speed: float = 25.0, s_max: float =
     return RideProblem(make_params("paper", **overrides), scenario)
 
 
-__all__ = ["CONSTRAINT_UNITS", "DTL_LIMIT", "RIDE_CONSTRAINTS", "RideProblem", "RideScenario", "make_ride_problem"]
+__all__ = ["CACHED_GRIDS", "CONSTRAINT_UNITS", "DTL_LIMIT", "RIDE_CONSTRAINTS", "RideProblem", "RideScenario",
+           "clear_grid_cache", "make_ride_problem"]

@@ -85,15 +85,14 @@ def _wk_kernel(lam: np.ndarray) -> np.ndarray:
     return (_WK_COEF / (_WK_CONJ_POLES + lam[..., None])).sum(axis=-1)
 
 
-def _modal_variances(params: Params, X: np.ndarray, q: float | np.ndarray, m: np.ndarray | None = None
+def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None
                      ) -> tuple[dict[str, np.ndarray], np.ndarray]:
-    """Variances by the modal closed form and each design's worst eigenvalue condition number (``q`` a float or
-    one density per row ``(n,)``, ``m`` each row's driver mass ``(n,)`` or ``None``)."""
+    """Variances at unit road-velocity density (``q = 1``) by the modal closed form and each design's worst
+    eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``)."""
     md = modes(params, X, m)
     lam, v = md.lam, md.v  # (n, 8), (n, 8, 4)
     g = params.k_y * v[..., IU] / (lam * md.den)  # modal weights of B = [-1, 0]
-    q = np.asarray(q, dtype=float)[..., None, None]  # () or (n,) -> broadcasts over (n, 8, 8)
-    S = -q * (g[:, :, None] * np.conj(g)[:, None, :]) / (lam[:, :, None] + np.conj(lam)[:, None, :])  # (n, 8, 8)
+    S = -(g[:, :, None] * np.conj(g)[:, None, :]) / (lam[:, :, None] + np.conj(lam)[:, None, :])  # (n, 8, 8)
 
     def var(rho: np.ndarray) -> np.ndarray:
         return np.einsum("ni,nij,nj->n", rho, S, np.conj(rho)).real
@@ -152,22 +151,49 @@ def augmented_system(params: Params, X: np.ndarray, m: np.ndarray | None = None
     return A, B, rows
 
 
-def lyapunov_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray | None = None
-                     ) -> dict[str, np.ndarray]:
-    """The same metrics by ``scipy.linalg.solve_continuous_lyapunov`` per design on :func:`augmented_system`
-    (slow; the fallback for ill-conditioned modes and the independent check of the closed form). ``q`` a float or
-    one density per row, ``m`` each row's driver mass (n,) or ``None``."""
-    from scipy.linalg import solve_continuous_lyapunov
-
+def _lyapunov_variances(params: Params, X, q: float | np.ndarray, m: np.ndarray | None = None
+                        ) -> dict[str, np.ndarray]:
     X = np.atleast_2d(np.asarray(X, dtype=float))
     A, B, rows = augmented_system(params, X, m)
     qs = np.broadcast_to(np.asarray(q, dtype=float), (X.shape[0],))
+    from scipy.linalg import solve_continuous_lyapunov
+
     var = {k: np.empty(X.shape[0]) for k in rows}
     for i in range(X.shape[0]):
         P = solve_continuous_lyapunov(A[i], -qs[i] * np.outer(B[i], B[i]))
         for k, r in rows.items():
             var[k][i] = r[i] @ P @ r[i]
-    return _finish(params, var, m)
+    return var
+
+
+def lyapunov_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray | None = None
+                     ) -> dict[str, np.ndarray]:
+    """The same metrics by ``scipy.linalg.solve_continuous_lyapunov`` per design on :func:`augmented_system`
+    (slow; the fallback for ill-conditioned modes and the independent check of the closed form). ``q`` a float or
+    one density per row, ``m`` each row's driver mass (n,) or ``None``."""
+    return _finish(params, _lyapunov_variances(params, X, q, m), m)
+
+
+def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Variances ``AW_seat, AW_head, HA, SMA, SD, TD`` (each (n,)) of validated designs ``X`` (n, 4) at unit
+    road-velocity density ``q = 1`` m^2/s. Every variance is linear in ``q``: the road (class and speed) scales
+    them, the design and the driver mass ``m`` ((n,) or ``None``) shape them. Ill-conditioned designs
+    (``cond > COND_LIMIT``) come from :func:`lyapunov_metrics`."""
+    var, cond = _modal_variances(params, X, m)
+    bad = ~(cond <= COND_LIMIT)
+    if bad.any():
+        fix = _lyapunov_variances(params, X[bad], 1.0, None if m is None else m[bad])
+        for k in var:
+            var[k][bad] = fix[k]
+    return var
+
+
+def scaled_metrics(params: Params, unit: dict[str, np.ndarray], q: float | np.ndarray,
+                   m: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The RMS metrics (:data:`STATIONARY_METRICS`) from :func:`unit_variances` ``unit`` at density ``q`` (a float
+    or one per row), ``m`` the rows' driver masses (``None``: ``params.m``; it sets the static tyre load)."""
+    q = np.asarray(q, dtype=float)
+    return _finish(params, {k: q * v for k, v in unit.items()}, m)
 
 
 def stationary_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray | None = None
@@ -178,6 +204,7 @@ def stationary_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray |
 
     Per-row conditions: ``q`` may be one density per row ``(n,)`` (road class and speed only scale it) and ``m``
     each row's driver mass ``(n,)`` [kg] (default ``params.m``); row ``i`` is then evaluated at its own condition.
+    The variances are those of :func:`unit_variances` times ``q``.
     """
     X = as_designs(X, params)
     n = X.shape[0]
@@ -188,18 +215,11 @@ def stationary_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray |
         m = np.asarray(m, dtype=float)
         if m.shape != (n,):
             raise ValueError(f"m must be one driver mass per design, shape ({n},), got shape {m.shape}")
-    var, cond = _modal_variances(params, X, q, m)
-    out = _finish(params, var, m)
-    bad = ~(cond <= COND_LIMIT)
-    if bad.any():
-        fix = lyapunov_metrics(params, X[bad], q[bad] if q.ndim else q, None if m is None else m[bad])
-        for k in out:
-            out[k][bad] = fix[k]
-    return out
+    return scaled_metrics(params, unit_variances(params, X, m), q, m)
 
 
 __all__ = ["G", "N0", "STATIONARY_METRICS", "UNITS", "augmented_system", "lyapunov_metrics", "output_psd",
-           "road_velocity_density", "stationary_metrics"]
+           "road_velocity_density", "scaled_metrics", "stationary_metrics", "unit_variances"]
 
 
 def output_psd(params: Params, X, road_class: str, speed: float, f) -> dict[str, np.ndarray]:

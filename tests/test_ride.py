@@ -298,6 +298,56 @@ def test_reference_is_memoised_and_deterministic(prob):
     assert (prob.constraint_function()(a.x) <= 0).all()
 
 
+def test_variances_are_linear_in_the_road_density(prob):
+    """What the kept grids rely on: at another road class and speed (the same parameters) every metric equals
+    the Lyapunov solution at that density, and the variances scale with q (metrics with sqrt(q))."""
+    X = _random_designs(prob.bounds, 5, 4)
+    q1 = prob.scenario.q
+    q2 = road_velocity_density("A", 11.0)
+    a, b = stationary_metrics(prob.params, X, q1), stationary_metrics(prob.params, X, q2)
+    slow = lyapunov_metrics(prob.params, X, q2)
+    for k in METRICS:
+        np.testing.assert_allclose(b[k], slow[k], rtol=1e-6)
+        np.testing.assert_allclose(b[k] / a[k], math.sqrt(q2 / q1), rtol=1e-12)
+
+
+def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
+    """The solver's and the penalty rule's grids are evaluated once per parameter set (driver mass included):
+    a second road and speed at the same mass evaluates no grid design again, and what it serves equals the same
+    designs evaluated outside the grid (another batch, so no kept values) to 1e-12; the caller cannot write
+    into what is kept."""
+    import qcar_gym.modes as modes_module
+    import qcar_gym.stationary as st
+    from qcar_gym.penalty import penalty_designs
+    from qcar_gym.ride import CACHED_GRIDS, clear_grid_cache
+
+    assert CACHED_GRIDS == (9, 7)
+    clear_grid_cache()
+    rows = []
+    real = modes_module.modes
+    monkeypatch.setattr(st, "modes", lambda params, X, m=None: rows.append(len(X)) or real(params, X, m))
+    first = qcar_gym.make_problem("ride", m=72.0, road_class="B", speed=15.0)
+    first.solve_reference("AW_seat")
+    assert max(rows) == 9**4  # the grid, evaluated here
+    rows.clear()
+    other = first.with_conditions(road_class="D", speed=30.0)
+    grid = penalty_designs(other.bounds)
+    kept = other.evaluate(grid)
+    other.evaluate(penalty_designs(other.bounds, 9))
+    assert rows == [7**4]  # the 9^4 grid was kept from the first solve; the 7^4 one is evaluated once
+    kept_again = other.evaluate(grid)
+    assert rows == [7**4]
+    fresh = other.evaluate(np.vstack([grid, grid[:1]]))  # not a kept grid: evaluated
+    assert rows == [7**4, 7**4 + 1]
+    q = other.scenario.q
+    direct = stationary_metrics(other.params, grid, q)
+    for k in METRICS:
+        np.testing.assert_allclose(kept[k], fresh[k][:-1], rtol=1e-12)
+        np.testing.assert_allclose(kept[k], direct[k], rtol=1e-12)
+    kept["AW_seat"][:] = -1.0  # a copy: what is kept is unchanged
+    np.testing.assert_array_equal(other.evaluate(grid)["AW_seat"], kept_again["AW_seat"])
+
+
 def test_no_feasible_design_raises():
     p = qcar_gym.make_problem("ride", road_class="H")
     with pytest.raises(ValueError, match="no feasible design"):
