@@ -17,6 +17,8 @@ from qcar_gym.fileio import atomic_write_bytes
 from .amortised import read_method
 from .config import AmortisedSpec, ExperimentConfig
 
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 #: Regrets are drawn no lower than this (log axis).
 PLOT_FLOOR = 1e-7
 
@@ -49,7 +51,7 @@ def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = plt.subplots(figsize=(6.5, 4.2), dpi=_DPI)
     for i, (m, (ev, med, worst, _)) in enumerate(curves.items()):
         c = f"C{i}"
         ax.plot(ev, np.maximum(med, PLOT_FLOOR), "-o", color=c, label=f"{m} median")
@@ -60,7 +62,7 @@ def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=_DPI)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
 

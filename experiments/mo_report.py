@@ -24,6 +24,8 @@ import numpy as np
 from qcar_gym.fileio import atomic_savefig, atomic_write_text
 from qcar_gym.pareto import nondominated_mask, reference_front
 
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 #: Reference point of the hypervolume in normalised objective space.
 HV_REFERENCE = (1.1, 1.1)
 
@@ -125,7 +127,7 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         lines += [f"## {fs.name}: {fs.pair[0]} vs {fs.pair[1]}", "",
                   f"Reference front: {front.F.shape[0]} points; ideal {ideal.tolist()}, nadir {nadir.tolist()}.",
                   "", "| method | runs | HV ratio | IGD+ | front size |", "|---|---|---|---|---|"]
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 5))
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 5), dpi=_DPI)
         ax.plot(front.F[:, 0], front.F[:, 1], "k-", lw=2, alpha=0.5, label="reference front", zorder=1)
         for j, ms in enumerate(config.methods):
             curves, finals, sizes = [], [], []
@@ -175,7 +177,7 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         ax2.legend(fontsize=8)
         if figures:  # drawing (layout, savefig) is the cost; the plot calls above are cheap
             fig.tight_layout()
-            atomic_savefig(fig, out / f"{fs.name}.png", dpi=110)
+            atomic_savefig(fig, out / f"{fs.name}.png", dpi=_DPI)
             lines += ["", f"![{fs.name}]({fs.name}.png)", ""]
         plt.close(fig)
     path = out / "report.md"

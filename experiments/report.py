@@ -46,6 +46,8 @@ from qcar_gym.fileio import atomic_savefig, atomic_write_text
 from .config import ExperimentConfig, ProblemSpec, read_saved_config
 from .runner import load_references, plan_runs, read_result, read_trace, run_paths
 
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 FIXED_BUDGETS: tuple[int, ...] = (50, 100, 200, 500, 1000, 2000)
 ERT_TARGETS: tuple[float, ...] = tuple(10.0 ** -k for k in range(1, 9))
 ECDF_TARGETS: np.ndarray = 10.0 ** np.linspace(-8, 2, 51)
@@ -500,7 +502,7 @@ def _plot_problem(p: ProblemSpec, runs: dict[str, MethodRuns], budget: int, out_
 
     n = np.arange(1, budget + 1)
     names = []
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=_DPI)
     ax.set_xscale("log")
     ax.set_yscale("log")
     drawn = False
@@ -520,7 +522,7 @@ def _plot_problem(p: ProblemSpec, runs: dict[str, MethodRuns], budget: int, out_
     names.append(_finish(fig, ax, "best-so-far gap (f - f_ref) / |f_ref|", f"{p.name}: median and IQR over runs",
                          out_dir / f"{p.name}-convergence.png"))
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=_DPI)
     for name, mr in runs.items():
         ax.semilogx(n, ecdf(mr.gaps), label=name)
     ax.set_ylim(-0.02, 1.02)
@@ -537,7 +539,7 @@ def _plot_aggregate(all_runs: dict[str, dict[str, MethodRuns]], names: list[str]
     import matplotlib.pyplot as plt
 
     n = np.arange(1, budget + 1)
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), dpi=_DPI)
     for name in names:
         curve = aggregated_ecdf(all_runs, name)
         if curve is not None:
@@ -558,7 +560,7 @@ def _finish(fig, ax, ylabel: str, title: str, path: pathlib.Path) -> str:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
-    atomic_savefig(fig, path, dpi=110)
+    atomic_savefig(fig, path, dpi=_DPI)
     plt.close(fig)
     return path.name
 

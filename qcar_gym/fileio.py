@@ -36,7 +36,11 @@ def atomic_write_text(path: str | pathlib.Path, text: str) -> None:
 
 
 def atomic_savefig(fig, path: str | pathlib.Path, **kwargs) -> None:
-    """Save a matplotlib figure to ``path`` atomically (format from the suffix)."""
+    """Save a matplotlib figure to ``path`` atomically (format from the suffix).
+
+    The project's figures are made at the resolution they are saved at (``plt.subplots(..., dpi=d)``, saved with
+    ``dpi=d``): ``tight_layout`` and saving then share one renderer and its text measurements (10-20 % of a
+    figure's CPU time: ``qcar ride``'s three, measured side by side)."""
     path = pathlib.Path(path)
     buf = io.BytesIO()
     fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **kwargs)

@@ -14,6 +14,8 @@ from .metrics import METRIC_UNITS, METRICS, force_frequency_response, to_db
 from .params import DESIGN_NAMES, DESIGN_UNITS
 from .problem import Problem, make_problem
 
+_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 #: Table 1's rows: label -> objective whose reference optimum fills it (None: a classic design).
 TABLE1_ROWS: tuple[tuple[str, str | None], ...] = (
     ("Classic (lower)", None),
@@ -80,11 +82,11 @@ def _figures(prob: Problem, out: pathlib.Path) -> list[pathlib.Path]:
     def save(fig, name):
         p = out / name
         fig.tight_layout()
-        atomic_savefig(fig, p, dpi=120)
+        atomic_savefig(fig, p, dpi=_DPI)
         plt.close(fig)
         paths.append(p)
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=_DPI)
     for i in (0, 1):
         ax.plot(t, resp.z_t[i], label=labels[i], **styles[i])
     ax.plot(t, resp.z_r[0], "k--", lw=1, label="step input $z_r$")
@@ -100,7 +102,7 @@ def _figures(prob: Problem, out: pathlib.Path) -> list[pathlib.Path]:
         ("fig5_transmitted_force.png", resp.force, "transmitted force $F$ [N]",
          "Fig. 5 - force pelvis to thorax"),
     ):
-        fig, ax = plt.subplots(figsize=(7, 4))
+        fig, ax = plt.subplots(figsize=(7, 4), dpi=_DPI)
         for i in range(3):
             ax.plot(t, series[i], label=labels[i], **styles[i])
         if name.startswith("fig3"):
@@ -112,7 +114,7 @@ def _figures(prob: Problem, out: pathlib.Path) -> list[pathlib.Path]:
 
     freq = np.logspace(np.log10(0.1), np.log10(20.0), 400)
     H = to_db(force_frequency_response(prob.params, X, freq))
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=_DPI)
     for i in range(3):
         ax.semilogx(freq, H[i], label=labels[i], **styles[i])
     ax.set(xlabel="frequency [Hz]", ylabel="$|F / Z_r|$ [dB re 1 N/m]",

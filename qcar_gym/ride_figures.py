@@ -20,6 +20,8 @@ from .iso2631 import COMFORT_RANGES, wk_gain
 from .ride import RideProblem, make_ride_problem
 from .stationary import output_psd
 
+_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 _COLOURS = {"lower": "tab:blue", "upper": "tab:orange", "optimum": "tab:green"}
 
 
@@ -55,7 +57,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
 
     # 1. Seat acceleration PSD with the Wk curve ------------------------------------------------------------
     f = np.geomspace(0.1, 100.0, 1200)
-    fig, ax = plt.subplots(figsize=(9, 5.5))
+    fig, ax = plt.subplots(figsize=(9, 5.5), dpi=_DPI)
     for key, x in designs.items():
         S = output_psd(prob.params, x, prob.scenario.road_class, prob.scenario.speed, f)
         ax.loglog(f, S["a_seat"][0], color=_COLOURS[key], lw=1.8, label=_label(prob, key, x))
@@ -76,7 +78,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     ax.set_title(f"Seat-surface acceleration PSD, stationary response ({_scenario_text(prob)})")
     fig.tight_layout()
     p = out / "ride_seat_psd.png"
-    atomic_savefig(fig, p, dpi=120)
+    atomic_savefig(fig, p, dpi=_DPI)
     plt.close(fig)
     paths.append(p)
 
@@ -89,7 +91,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     s_max_mm = 1e3 * prob.scenario.s_max
     holds = g["road_holding"] <= 0
     feas = holds & (g["rattle"] <= 0)
-    fig, ax = plt.subplots(figsize=(9, 7))
+    fig, ax = plt.subplots(figsize=(9, 7), dpi=_DPI)
     ax.axvspan(0, s_max_mm, color="tab:green", alpha=0.08, label=f"rattle-feasible: 3 SD_rms ≤ s_max = {s_max_mm:g} mm")
     ax.axvline(s_max_mm, color="tab:green", lw=1.0)
     ax.scatter(travel[holds & ~feas], m["AW_seat"][holds & ~feas], s=4, color="tab:grey", alpha=0.5,
@@ -121,7 +123,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     ax.set_title(f"Comfort vs rattle space, {n_random} seeded random designs (seed {seed}; {_scenario_text(prob)})")
     fig.tight_layout()
     p = out / "ride_comfort_vs_rattle.png"
-    atomic_savefig(fig, p, dpi=120)
+    atomic_savefig(fig, p, dpi=_DPI)
     plt.close(fig)
     paths.append(p)
 
@@ -129,7 +131,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     keys = ("lower", "optimum")
     wr = prob.response(np.array([designs[k] for k in keys]), seed=seed)
     vm = wr.metrics()
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), dpi=_DPI, sharex=True)
     for i, (key, ax) in enumerate(zip(keys, axes)):
         ax.plot(wr.t, wr.response.a_t[i], color="tab:grey", lw=0.7, label="head acceleration z_t'' (unweighted)")
         ax.plot(wr.t, wr.aw_head[i], color=_COLOURS[key], lw=1.0,
@@ -144,7 +146,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
                  f"{prob.params.T:g} s at {1e3 * prob.params.dt:g} ms, exact Wk weighting)", fontsize=11)
     fig.tight_layout()
     p = out / "ride_head_time.png"
-    atomic_savefig(fig, p, dpi=120)
+    atomic_savefig(fig, p, dpi=_DPI)
     plt.close(fig)
     paths.append(p)
     return paths

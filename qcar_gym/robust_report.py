@@ -18,6 +18,8 @@ import numpy as np
 from .fileio import atomic_write_bytes, atomic_write_text
 from .robust import MassDistribution, PriceOfRobustness, price_of_robustness
 
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+
 _LABELS = {"mean": "robust (mean)", "worst": "robust (worst case)", "nominal": "nominal"}
 
 
@@ -46,7 +48,7 @@ def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4), dpi=_DPI)
     ax.plot(p.masses, p.optimum, "k-o", label="own optimum f*(m)")
     for lab, style in zip(p.designs, ("C0-s", "C3-^", "C2--d")):
         ax.plot(p.masses, p.values[lab], style, label=_LABELS[lab])
@@ -60,7 +62,7 @@ def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
     bx.legend(fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=_DPI)
     plt.close(fig)
     atomic_write_bytes(path, buf.getvalue())
 

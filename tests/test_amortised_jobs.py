@@ -4,6 +4,7 @@ reuses its test set and finished methods, and an interrupted one keeps the metho
 from __future__ import annotations
 
 import json
+import pickle
 
 import pytest
 
@@ -50,6 +51,29 @@ def _files(cfg) -> dict:
     return {"records": recs, "test_set": test}
 
 
+def test_pieces_and_their_results_cross_a_process_boundary_unchanged(tmp_path, monkeypatch):
+    """What the pool adds to --jobs 1: each piece goes to a worker pickled, runs there by name, and its result
+    comes back pickled. With that boundary in this process, the track's files equal a plain --jobs 1 run's. (The
+    spawned pool: test_jobs_1_and_2_give_the_same_results, slow; the pool code it shares with the sweep -- a dead
+    worker, SIGTERM -- tests/test_experiments.py and tests/test_sweep_faults.py.)"""
+    real = amortised.execute_piece
+    assert pickle.loads(pickle.dumps(real)) is real
+    kinds = []
+
+    def across(piece, out_dir=None):
+        kinds.append(piece.kind)
+        return pickle.loads(pickle.dumps(real(pickle.loads(pickle.dumps(piece)), out_dir)))
+
+    plain = _config(tmp_path / "plain", test_size=1, methods=["random"])
+    assert run_amortised(plain, progress=False, jobs=1) == 0
+    monkeypatch.setattr(amortised, "execute_piece", across)
+    crossed = _config(tmp_path / "crossed", test_size=1, methods=["random"])
+    assert run_amortised(crossed, progress=False, jobs=1) == 0
+    assert {"solve", "optimise"} <= set(kinds)
+    assert _files(crossed) == _files(plain)
+
+
+@pytest.mark.slow  # ~1.2 CPU-s, nearly all the spawned worker's start (default cover: the test above)
 def test_jobs_1_and_2_give_the_same_results(tmp_path_factory):
     """One held-out condition and one method: at --jobs 2 the pool's pieces (the test set's reference solve, then
     the optimiser run at that condition) come one at a time, so one spawned worker runs them all (each worker costs
@@ -61,8 +85,8 @@ def test_jobs_1_and_2_give_the_same_results(tmp_path_factory):
 
 @pytest.mark.slow
 def test_jobs_1_and_2_give_the_same_results_on_two_workers(tmp_path_factory):
-    """Two conditions and two methods: the pieces of each method spread over both workers. (The default suite's
-    test_jobs_1_and_2_give_the_same_results runs the same pool code with one worker.)"""
+    """Two conditions and two methods: the pieces of each method spread over both workers. (Its one-worker
+    variant, test_jobs_1_and_2_give_the_same_results, runs the same pool code.)"""
     one, _ = _same_for_jobs_1_and_2(tmp_path_factory)
     assert len(_files(one)["records"]["de"]["curve"]) == len(amortised.CURVE_FRACTIONS)
 

@@ -2,6 +2,8 @@
 
 import csv
 import json
+import pickle
+import tomllib
 
 import numpy as np
 import pytest
@@ -112,19 +114,48 @@ def test_qcar_front_command(tmp_path):
     assert F[:, 1].min() == pytest.approx(prob.reference("SD").fun, rel=1e-9)
 
 
+def test_mo_runs_cross_a_process_boundary_unchanged(mo_sweep, tmp_path):
+    """What --jobs 2 adds: each run goes pickled to a spawned worker that runs execute_mo_run by name and writes
+    the run's files. Here in this process, each unpickled run writes the in-process sweep's trace (the spawned pool
+    itself: the slow test below)."""
+    from experiments.mo_runner import execute_mo_run
+
+    out, cfg, status, traces = mo_sweep
+    assert status == 0 and pickle.loads(pickle.dumps(execute_mo_run)) is execute_mo_run
+    config = mo_config_from_dict(tomllib.loads(cfg.read_text()))
+    runs = plan_mo_runs(config)
+    assert len(runs) == 4
+    for run in runs:
+        copy = pickle.loads(pickle.dumps(run))
+        assert copy == run
+        row = execute_mo_run(copy, tmp_path)
+        assert row["error"] is None
+    crossed = {p.relative_to(tmp_path): read_mo_trace(p) for p in sorted((tmp_path / "runs").rglob("*.npz"))}
+    assert crossed.keys() == traces.keys()
+    for key, tr in traces.items():
+        np.testing.assert_array_equal(tr["X"], crossed[key]["X"])
+        np.testing.assert_array_equal(tr["F"], crossed[key]["F"])
+
+
+@pytest.mark.slow  # ~1.8 CPU-s, nearly all the two spawned workers' start (default cover: the test above)
 def test_mo_bench_in_a_process_pool_matches_in_process(mo_sweep, tmp_path):
-    # --jobs 2 runs the same runs in spawned workers: identical traces (seeded), one row each
+    # --jobs 2 runs the same runs in spawned workers: identical traces (seeded), one row each. Random search only
+    # (its two seeds, one per worker): each spawned worker that runs NSGA-II imports pymoo, 0.5 s CPU, and the pool
+    # code is the same for every method.
     out = tmp_path / "mo2"
     cfg = tmp_path / "mo2.toml"
-    cfg.write_text(CONFIG.format(out=out))
+    text = CONFIG.format(out=out)
+    nsga2 = text[text.index('[[methods]]\nname = "nsga2-small"'):text.index('[[methods]]\nname = "random"')]
+    cfg.write_text(text.replace(nsga2, ""))
     assert main(["bench", "--config", str(cfg), "--jobs", "2", "--no-progress", "--no-figures"]) == 0
     assert mo_sweep[2] == 0
     pool = {p.relative_to(out): read_mo_trace(p) for p in sorted((out / "runs").rglob("*.npz"))}
-    traces = {"1": mo_sweep[3], "2": pool}
-    assert traces["1"].keys() == traces["2"].keys() and len(traces["1"]) == 4
-    for key, tr in traces["1"].items():
-        np.testing.assert_array_equal(tr["X"], traces["2"][key]["X"])
-        np.testing.assert_array_equal(tr["F"], traces["2"][key]["F"])
+    in_process = {k: v for k, v in mo_sweep[3].items() if k.parts[-2] == "random"}
+    assert in_process.keys() == pool.keys() and len(pool) == 2
+    for key, tr in in_process.items():
+        np.testing.assert_array_equal(tr["X"], pool[key]["X"])
+        np.testing.assert_array_equal(tr["F"], pool[key]["F"])
+    assert [r["method"] for r in csv.DictReader((out / "summary.csv").open())] == ["random", "random"]
 
 
 RIDE = CONFIG.replace('problem = "paper"\npair = ["HA", "SD"]', 'problem = "ride"\npair = ["AW_seat", "SD_rms"]')
