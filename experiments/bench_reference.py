@@ -1,6 +1,7 @@
 """Time of the reference solver (version 3) against version 1 (``method="legacy"``) in the same run, one core.
 
     python experiments/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy] [--constrained-only]
+    python experiments/bench_reference.py --dataset
 
 For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, with
 both solvers, and prints CPU seconds (``time.process_time``, one thread), the optimum values and their relative
@@ -12,6 +13,10 @@ the CF basin. Version 1 on the roads takes minutes; ``--skip-legacy-roads`` leav
 Then the constrained solver (version 2: a 9^4 grid) on the ride problem's ``AW_seat`` at four conditions and on
 the robust problem's default, each against version 1's 11^4 grid in the same run (``grid=11``; the feasibility
 margin is in both), with the optima's relative difference. ``--constrained-only`` runs just that part.
+
+``--dataset`` instead solves the shipped ride dataset's 150 conditions again (``qcar_gym.dataset.solve_row``, its
+shipped rows switched off so that the solver runs) with the ride problem's kept grids and without them
+(``qcar_gym.ride.CACHED_GRIDS`` emptied), CPU seconds in the same run, and the rows' largest difference.
 """
 
 from __future__ import annotations
@@ -59,7 +64,12 @@ def main() -> None:
     ap.add_argument("--skip-legacy-roads", action="store_true", help="no version 1 on the bump and ISO road")
     ap.add_argument("--skip-legacy", action="store_true", help="no version 1 at all")
     ap.add_argument("--constrained-only", action="store_true", help="only the constrained (ride, robust) part")
+    ap.add_argument("--dataset", action="store_true",
+                    help="only the shipped ride dataset solved again, with and without the kept grids")
     args = ap.parse_args()
+    if args.dataset:
+        dataset_rebuild()
+        return
     if not args.constrained_only:
         unconstrained(args)
     constrained()
@@ -99,6 +109,34 @@ def constrained() -> None:
               flush=True)
     print(f"ride: {min(cold):.2f}-{max(cold):.2f} CPU s per condition cold, {min(warm):.2f}-{max(warm):.2f} warm "
           "(version 2)")
+
+
+def dataset_rebuild() -> None:
+    """The shipped ride dataset's conditions solved again, with the kept grids and without, in the same run."""
+    import qcar_gym.conditions as conditions
+    import qcar_gym.problem as problem_module
+    import qcar_gym.ride as ride
+    from qcar_gym.dataset import shipped_dataset, solve_row
+
+    d = shipped_dataset("ride")
+    conds = [{k: d.columns[k][i].item() for k in ("m", "speed", "road_class")} for i in range(len(d))]
+    conditions._shipped_reference = lambda prob, key: None  # solve: do not read the shipped rows
+    kept = ride.CACHED_GRIDS
+    solve_row("ride", "AW_seat", conds[0])  # imports and first-call costs out of the timings
+    results = {}
+    for label, grids in (("kept grids", kept), ("no kept grid", ())):
+        ride.CACHED_GRIDS = grids
+        ride.clear_grid_cache()
+        problem_module._SOLVED.clear()
+        rows, t = timed(lambda: [solve_row("ride", "AW_seat", c) for c in conds])
+        results[label] = rows
+        print(f"{label:13} {len(rows)} conditions ({sum(r['feasible'] for r in rows)} feasible): {t:6.2f} CPU s",
+              flush=True)
+    ride.CACHED_GRIDS = kept
+    a, b = results["kept grids"], results["no kept grid"]
+    diff = max((abs(x["objective"] / y["objective"] - 1) for x, y in zip(a, b) if x["feasible"]), default=0.0)
+    assert [x["feasible"] for x in a] == [y["feasible"] for y in b]
+    print(f"largest relative difference of the optima, kept grids vs none: {diff:.1e}")
 
 
 def unconstrained(args) -> None:

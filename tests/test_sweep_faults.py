@@ -343,7 +343,8 @@ def test_sigterm_stops_like_ctrl_c_and_ends_the_workers(tmp_path, how):
         # started: the lock is taken and both workers are up (two spawn workers + multiprocessing's tracker)
         assert _wait_for(lambda: (out / runner.LOCK_FILE).exists() and len(_children(proc.pid)) >= 3, 90)
         workers = _children(proc.pid)
-        time.sleep(0.5)
+        # (no wait for the runs to get going: a worker is ended the same way whether it still imports or runs,
+        # and each second the two workers run costs 2 CPU-s)
         t0 = time.monotonic()
         if how == "SIGTERM":  # to the sweep's process only (kill PID)
             proc.send_signal(signal.SIGTERM)
