@@ -430,7 +430,7 @@ def read_summary(path: str | pathlib.Path) -> list[dict[str, str]]:
 
 @functools.cache
 def _package_versions() -> tuple[tuple[str, str | None], ...]:
-    # read once per process: each metadata lookup scans site-packages (about 4 ms for the eleven)
+    # read once per process: each metadata lookup scans site-packages (about 20 ms CPU for the eleven, measured)
     out = []
     for name in _VERSIONED:
         try:

@@ -32,8 +32,8 @@ from .model import as_designs
 from .params import DESIGN_NAMES, PARAM_FIELDS, Params, ParamsDesignBox, make_params
 from .problem import known_reference, remember_reference
 from .penalty import PENALTY_GRID, exact_penalty
-from .reference import (CONSTRAINED_SOLVER_VERSION, CONSTRAINED_SOLVER_GRID, ReferenceResult, constrained_metric_minimum,
-                        unit_grid, unit_to_box)
+from .reference import (CONSTRAINED_SOLVER_GRID, CONSTRAINED_SOLVER_VERSION, ReferenceResult,
+                        constrained_metric_minimum, unit_grid, unit_to_box)
 from .roads import ISO8608_GD0, ISO8608Road
 from .stationary import (N0, STATIONARY_METRICS, UNITS, road_velocity_density, scaled_metrics, stationary_metrics,
                          unit_variances)

@@ -153,11 +153,11 @@ def augmented_system(params: Params, X: np.ndarray, m: np.ndarray | None = None
 
 def _lyapunov_variances(params: Params, X, q: float | np.ndarray, m: np.ndarray | None = None
                         ) -> dict[str, np.ndarray]:
+    from scipy.linalg import solve_continuous_lyapunov
+
     X = np.atleast_2d(np.asarray(X, dtype=float))
     A, B, rows = augmented_system(params, X, m)
     qs = np.broadcast_to(np.asarray(q, dtype=float), (X.shape[0],))
-    from scipy.linalg import solve_continuous_lyapunov
-
     var = {k: np.empty(X.shape[0]) for k in rows}
     for i in range(X.shape[0]):
         P = solve_continuous_lyapunov(A[i], -qs[i] * np.outer(B[i], B[i]))
@@ -178,7 +178,7 @@ def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -
     """Variances ``AW_seat, AW_head, HA, SMA, SD, TD`` (each (n,)) of validated designs ``X`` (n, 4) at unit
     road-velocity density ``q = 1`` m^2/s. Every variance is linear in ``q``: the road (class and speed) scales
     them, the design and the driver mass ``m`` ((n,) or ``None``) shape them. Ill-conditioned designs
-    (``cond > COND_LIMIT``) come from :func:`lyapunov_metrics`."""
+    (``cond > COND_LIMIT``) come from the Lyapunov solver (:func:`lyapunov_metrics`)."""
     var, cond = _modal_variances(params, X, m)
     bad = ~(cond <= COND_LIMIT)
     if bad.any():
