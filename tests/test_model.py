@@ -194,9 +194,10 @@ def test_roads():
     n = iso.n_min + dn * (np.arange(iso.n_waves) + 0.5)
     expected = np.sum(256e-6 * (n / 0.1) ** -2 * dn)
     assert np.var(zl) == pytest.approx(expected, rel=0.1)
-    # Class D has four times the PSD of class C.
-    zd = ISO8608Road(road_class="D", speed=20.0, seed=7).profile(long_t, 0.0)
-    assert np.var(zd) / np.var(zl) == pytest.approx(4.0, rel=1e-9)
+    # Class D has four times the PSD of class C: with the same seed (the same phases) every sample is twice as
+    # large, so the variance ratio is 4 on any record (the first second here)
+    zd = ISO8608Road(road_class="D", speed=20.0, seed=7).profile(t, 0.0)
+    assert np.var(zd) / np.var(iso.profile(t, 0.0)) == pytest.approx(4.0, rel=1e-9)
 
 
 def test_problem_on_other_roads_uses_their_response():

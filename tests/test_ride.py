@@ -327,14 +327,17 @@ def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
     real = modes_module.modes
     monkeypatch.setattr(st, "modes", lambda params, X, m=None: rows.append(len(X)) or real(params, X, m))
     first = qcar_gym.make_problem("ride", m=72.0, road_class="B", speed=15.0)
-    first.solve_reference("AW_seat")
-    assert max(rows) == 9**4  # the grid, evaluated here
+    first.evaluate(penalty_designs(first.bounds, 9))  # the solver's grid (as a solve's first call sees it)
+    assert rows == [9**4]
     rows.clear()
-    other = first.with_conditions(road_class="D", speed=30.0)
+    other = first.with_conditions(road_class="A", speed=30.0)
+    other.solve_reference("AW_seat")  # another road at that mass: the polish alone, no grid design evaluated
+    assert rows and max(rows) < 7**4
+    rows.clear()
     grid = penalty_designs(other.bounds)
     kept = other.evaluate(grid)
     other.evaluate(penalty_designs(other.bounds, 9))
-    assert rows == [7**4]  # the 9^4 grid was kept from the first solve; the 7^4 one is evaluated once
+    assert rows == [7**4]  # the 9^4 grid was kept; the 7^4 one is evaluated once
     kept_again = other.evaluate(grid)
     assert rows == [7**4]
     fresh = other.evaluate(np.vstack([grid, grid[:1]]))  # not a kept grid: evaluated
