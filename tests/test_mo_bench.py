@@ -89,7 +89,6 @@ def test_mo_config_errors(tmp_path, capsys):
 
 def test_packaged_mo_config_parses():
     import pathlib
-    import tomllib
 
     import experiments
 
