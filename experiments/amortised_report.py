@@ -7,12 +7,11 @@ Regrets at or below :data:`PLOT_FLOOR` are drawn at the floor (the reference rea
 
 from __future__ import annotations
 
-import io
 import pathlib
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_write_bytes
+from qcar_gym.fileio import atomic_savefig
 
 from .amortised import read_method
 from .config import AmortisedSpec, ExperimentConfig
@@ -61,10 +60,8 @@ def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI)
+    atomic_savefig(fig, path, dpi=_DPI)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def amortised_section(config: ExperimentConfig, out_dir: str | pathlib.Path, *, figures: bool = True) -> list[str]:

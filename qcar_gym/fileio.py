@@ -40,8 +40,24 @@ def atomic_savefig(fig, path: str | pathlib.Path, **kwargs) -> None:
 
     The project's figures are made at the resolution they are saved at (``plt.subplots(..., dpi=d)``, saved with
     ``dpi=d``): ``tight_layout`` and saving then share one renderer and its text measurements (10-20 % of a
-    figure's CPU time: ``qcar ride``'s three, measured side by side)."""
+    figure's CPU time: ``qcar ride``'s three, measured side by side).
+
+    ``fig.tight_layout()`` leaves a placeholder layout engine on the figure, and ``savefig`` runs a whole extra
+    (non-rendering) draw before saving a figure that has any engine; the layout is already done, so the
+    placeholder is dropped first (the same pixels, a third less CPU time per figure)."""
+    _drop_placeholder_layout(fig)
     path = pathlib.Path(path)
     buf = io.BytesIO()
     fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **kwargs)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def _drop_placeholder_layout(fig) -> None:
+    import matplotlib
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    rc = matplotlib.rcParams
+    # with either rc setting, set_layout_engine(None) would install a real engine instead of removing it
+    if (isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine) and not rc["figure.autolayout"]
+            and not rc["figure.constrained_layout.use"]):
+        fig.set_layout_engine(None)

@@ -200,14 +200,22 @@ def wk_filter_sampled(a, dt: float) -> np.ndarray:
     ss = wk_state_space()
     Phi, G0, G1 = foh_matrices(ss.A, ss.b, dt)
     flat = a.reshape(-1, a.shape[-1])
-    x = np.zeros((flat.shape[0], ss.A.shape[0]))
-    out = np.empty_like(flat)
-    out[:, 0] = ss.d * flat[:, 0]
+    rows, K = flat.shape
+    N = ss.A.shape[0]
+    xs = np.empty((K, rows, N))  # filter states at every sample, from rest
+    xs[0] = 0.0
     PhiT = Phi.T.copy()
-    for k in range(flat.shape[1] - 1):
-        x = x @ PhiT + np.outer(flat[:, k], G0) + np.outer(flat[:, k + 1], G1)
-        out[:, k + 1] = x @ ss.c + ss.d * flat[:, k + 1]
-    return out.reshape(a.shape)
+    chunk = max(1, 8192 // rows)  # the input terms of a chunk of steps formed at once: two calls fewer per step
+    for k0 in range(0, K - 1, chunk):
+        k1 = min(k0 + chunk, K - 1)
+        u0 = flat[:, k0:k1].T[:, :, None] * G0  # (steps, rows, N)
+        u1 = flat[:, k0 + 1 : k1 + 1].T[:, :, None] * G1
+        for j, k in enumerate(range(k0, k1)):
+            x = xs[k + 1]
+            np.matmul(xs[k], PhiT, out=x)
+            x += u0[j]
+            x += u1[j]
+    return (np.moveaxis(xs, 0, -1).transpose(0, 2, 1) @ ss.c + ss.d * flat).reshape(a.shape)
 
 
 def vibration_metrics(aw: np.ndarray, dt: float, *, window: float = MTVV_WINDOW) -> dict[str, np.ndarray]:

@@ -15,7 +15,7 @@ import pathlib
 
 import numpy as np
 
-from .fileio import atomic_write_bytes, atomic_write_text
+from .fileio import atomic_savefig, atomic_write_text
 from .robust import MassDistribution, PriceOfRobustness, price_of_robustness
 
 _DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
@@ -61,10 +61,8 @@ def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
     ax.legend(fontsize=8)
     bx.legend(fontsize=8)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=_DPI)
+    atomic_savefig(fig, path, dpi=_DPI)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
 
 
 def write_price_of_robustness(out: str | pathlib.Path, objective: str = "AW_seat", base: str = "ride",

@@ -84,6 +84,9 @@ def foh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray,
     return Phi, F1 - F2 / dt, F2 / dt
 
 
+_FOH_CHUNK = 8192  # (steps x designs) of input terms formed at once by foh_states: 0.5 MB per term
+
+
 def foh_states(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, z_r: np.ndarray) -> np.ndarray:
     """States ``(n, K, N)`` of ``n`` discretised systems driven by one input record ``z_r`` ``(K,)``, from rest.
 
@@ -93,12 +96,21 @@ def foh_states(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, z_r: np.ndarray)
     n, N = Phi.shape[0], Phi.shape[1]
     K = z_r.shape[0]
     xs = np.empty((K, n, N))
-    x = np.zeros((n, N))
-    xs[0] = x
+    xs[0] = 0.0
     PhiT = np.ascontiguousarray(np.swapaxes(Phi, 1, 2))
-    for k in range(K - 1):
-        x = np.einsum("ni,nij->nj", x, PhiT) + G0 * z_r[k] + G1 * z_r[k + 1]
-        xs[k + 1] = x
+    # The input terms G0 z_r[k] and G1 z_r[k+1] of a chunk of steps are formed together (the same products as one
+    # step at a time), and each step writes into its own slot: three numpy calls per step instead of six, the same
+    # additions in the same order, so the same bits.
+    chunk = max(1, _FOH_CHUNK // n)
+    for k0 in range(0, K - 1, chunk):
+        k1 = min(k0 + chunk, K - 1)
+        u0 = G0 * z_r[k0:k1, None, None]  # (steps, n, N)
+        u1 = G1 * z_r[k0 + 1 : k1 + 1, None, None]
+        for j, k in enumerate(range(k0, k1)):
+            x = xs[k + 1]
+            np.einsum("ni,nij->nj", xs[k], PhiT, out=x)
+            x += u0[j]
+            x += u1[j]
     return np.moveaxis(xs, 0, 1)
 
 

@@ -138,7 +138,8 @@ def test_paper_mixed_per_row_at_two_masses():
     np.testing.assert_allclose(got, np.where(m == 80.0, at80, at65), rtol=1e-12)
 
 
-def test_reference_for_is_the_best_feasible_design_at_that_condition():
+@pytest.mark.parametrize("n", [6_000, pytest.param(20_000, marks=pytest.mark.slow)])
+def test_reference_for_is_the_best_feasible_design_at_that_condition(n):
     """Against an independent dense seeded sample at an off-default condition: the reference is feasible and no
     feasible sampled design is better (to 1e-6 relative)."""
     cond = {"m": 95.0, "road_class": "B", "speed": 15.0}
@@ -146,7 +147,7 @@ def test_reference_for_is_the_best_feasible_design_at_that_condition():
     prob = qcar_gym.make_problem("ride", **cond)
     assert (prob.constraint_function()(ref.x) <= STORED_G_ATOL).all()
     np.testing.assert_allclose(prob.objective("AW_seat")(ref.x), ref.fun, rtol=STORED_RTOL)
-    X = _designs(prob, 20_000, 7)
+    X = _designs(prob, n, 7)
     f, g = prob.objective("AW_seat")(X), prob.constraint_function()(X)
     ok = (g <= 0).all(axis=1)
     assert ok.any()

@@ -420,6 +420,11 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     import qcar_gym
     import qcar_gym.problem as problem_module
 
+    # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/test_reference.py):
+    # a 5^4 first-phase grid instead of 9^4 makes the solve about 3x cheaper. The optimum it gives is kept in a
+    # memo of this test only (set back afterwards), so no later test sees it.
+    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(problem_module.Problem, "reference_grid", property(lambda self: 5))
     out = tmp_path / "out"
     config = cfg.load_config(_write(tmp_path, OVERRIDDEN, out))[0]
     runner.run_sweep(config, progress=False)

@@ -187,7 +187,9 @@ def test_no_nsga2_evaluation_beats_the_paper_fronts(prob, pair):
         assert not np.any((F[m, 0] < a * (1 - 1e-9)) | (F[m, 1] < b * (1 - 1e-9))), (pair, a, b)
 
 
-def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_sampling(monkeypatch):
+# 10 000 designs by default (about 1 700 feasible, within 2.3 % of every front point); 20 000 with -m slow
+@pytest.mark.parametrize("n, feasible", [(10_000, 1500), pytest.param(20_000, 3000, marks=pytest.mark.slow)])
+def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_sampling(monkeypatch, n, feasible):
     # the comfort / rattle-space front of the default ride problem, under its two constraints
     ride = qcar_gym.make_problem("ride")
     monkeypatch.setattr(pareto, "compute_front", lambda *a, **k: pytest.fail("the ride front should be shipped"))
@@ -201,12 +203,12 @@ def test_shipped_ride_front_is_feasible_anchored_and_not_beaten_by_feasible_samp
     assert a.min() == pytest.approx(ride.reference(pair[0]).fun, rel=1e-9)
     assert b.min() == pytest.approx(ride.reference(pair[1]).fun, rel=1e-9)
     # each coordinate on its lower face, its upper face or uniform inside (1/3 each: the front's designs sit on
-    # faces); 20 000 designs, about 3 500 of them feasible (50 000 uniform ones hold about 2 200)
-    X = face_or_inside(ride.bounds, 20000, np.random.default_rng(2024))
+    # faces); 20 000 designs hold about 3 500 feasible ones (50 000 uniform ones about 2 200)
+    X = face_or_inside(ride.bounds, n, np.random.default_rng(2024))
     ok = (ride.constraint_function()(X) <= 0).all(axis=1)
     M = ride.evaluate(X[ok])
     Sa, Sb = M[pair[0]], M[pair[1]]
-    assert ok.sum() > 2000
+    assert ok.sum() > feasible
     # the sample comes within 2.5 % of every front point (the comparison is not vacuous)
     assert max(np.min(np.maximum(Sa / fa - 1, Sb / fb - 1)) for fa, fb in front.F) < 0.025
     for ai, bi in front.F:

@@ -5,6 +5,7 @@ import pytest
 
 import qcar_gym
 from qcar_gym.metrics import MIXED_TERMS
+from sampling import face_or_inside
 
 
 @pytest.fixture(scope="module")
@@ -68,13 +69,15 @@ def test_other_reference_optima_rederived_match_cache(prob, rederived_others, ke
 
 
 def test_ideal_point_not_beaten_by_dense_random_sample(prob):
-    X = prob.bounds[:, 0] + np.random.default_rng(1).random((12_000, 4)) * np.ptp(prob.bounds, axis=1)
+    # each coordinate on a face or inside (1/3 each: box optima sit on faces): 4 000 such designs come within 2 % of
+    # every ideal term, where 12 000 uniform ones came within 8.4 % (HA)
+    X = face_or_inside(prob.bounds, 4_000, np.random.default_rng(1))
     corners = np.array(np.meshgrid(*prob.bounds, indexing="ij")).reshape(4, -1).T
     m = prob.evaluate(np.vstack([X, corners]))  # one simulation: the metrics and J_mixed (= objective("mixed"))
     for key in MIXED_TERMS:
         assert m[key].min() >= prob.ideal[key] * (1 - 1e-9), key
         # ... and the sample gets close, so the ideal is not an unreachable number either
-        assert m[key].min() <= prob.ideal[key] * 1.10, key
+        assert m[key].min() <= prob.ideal[key] * 1.05, key
     ref = prob.reference("mixed")
     assert m["J_mixed"].min() >= ref.fun * (1 - 1e-9)
     assert prob.objective("mixed")(ref.x)[0] == pytest.approx(ref.fun, rel=1e-9)

@@ -239,14 +239,16 @@ def test_design_metrics_do_not_depend_on_batch_neighbours(prob):
 
 
 # The constrained reference optimum ---------------------------------------------------------------
-def test_reference_is_feasible_and_not_beaten_by_dense_feasible_sampling(prob):
+# 10 000 designs by default (about 1 700 feasible, the best within 0.5 %); 30 000 with -m slow (about 5 200, 0.4 %)
+@pytest.mark.parametrize("n", [10_000, pytest.param(30_000, marks=pytest.mark.slow)])
+def test_reference_is_feasible_and_not_beaten_by_dense_feasible_sampling(prob, n):
     best = prob.reference("AW_seat")
     g = prob.constraints(best.x)
     assert all(v[0] <= 0 for v in g.values())
     assert prob.evaluate(best.x)["AW_seat"][0] == pytest.approx(best.fun, rel=1e-15)
     # Optima of box problems often sit on faces: each coordinate is at its lower bound, its upper bound or
     # uniform inside with probability 1/3 each (nothing here knows where the reference is).
-    X = face_or_inside(prob.bounds, 30_000, np.random.default_rng(21))  # about 5 000 feasible, best within 0.4 %
+    X = face_or_inside(prob.bounds, n, np.random.default_rng(21))
     m, g = prob.evaluate(X), prob.constraints(X)
     ok = (g["rattle"] <= 0) & (g["road_holding"] <= 0)
     sampled = m["AW_seat"][ok].min()
@@ -278,12 +280,13 @@ def test_reference_grid_of_9_agrees_with_a_grid_of_11():
             assert got[9] == pytest.approx(got[11], rel=1e-9), (space.row(conds, i), key)
 
 
-def test_reference_local_polish_cannot_improve(prob):
+@pytest.mark.parametrize("n", [5_000, pytest.param(20_000, marks=pytest.mark.slow)])
+def test_reference_local_polish_cannot_improve(prob, n):
     """Around the reference, no feasible point of a fine local random cloud is better by more than 1e-6."""
     best = prob.reference("AW_seat")
     span = np.ptp(prob.bounds, axis=1)
     rng = np.random.default_rng(5)
-    X = best.x + (rng.random((20_000, 4)) - 0.5) * 2e-3 * span
+    X = best.x + (rng.random((n, 4)) - 0.5) * 2e-3 * span
     X = np.clip(X, prob.bounds[:, 0], prob.bounds[:, 1])
     f, g = prob.objective("AW_seat")(X), prob.constraint_function()(X)
     ok = (g <= 0).all(axis=1)

@@ -16,9 +16,9 @@ from experiments import runner
 from qcar_gym.cli import main as qcar_main
 from qcar_gym.robust import MassDistribution
 
-# 3 masses per design (1 quadrature node for the mean, the 2-mass worst-case grid of the constraints) keep the
-# reference solve, the test's main cost, at about 1.7 s CPU (2 nodes: 2.2 s); the statistics' accuracy with more
-# nodes is tests/test_robust.py's.
+# 4 masses per design (2 quadrature nodes for the mean, the 2-mass worst-case grid of the constraints): the problem
+# of tests/test_robust_env.py (its CHEAP distribution, road C, AW_seat mean), so the reference solve, the main cost
+# (about 2 s CPU), is made once per test session; the statistics' accuracy with more nodes is tests/test_robust.py's.
 ROBUST = """
 [experiment]
 name = "tiny robust"
@@ -32,7 +32,7 @@ problem = "robust"
 objective = "AW_seat"
 statistic = "mean"
 road_class = "C"
-distribution = {{ nodes = 1, worst_points = 2 }}
+distribution = {{ nodes = 2, worst_points = 2 }}
 
 [[optimizers]]
 name = "random"
@@ -58,7 +58,7 @@ def test_robust_runs_end_to_end_with_the_gap_of_the_best_feasible_value(robust_s
     out, status, rows = robust_sweep
     assert status == 0 and len(rows) == 2
     prob = qcar_gym.make_problem("robust", objective="AW_seat", statistic="mean", road_class="C",
-                                 distribution=MassDistribution(nodes=1, worst_points=2))
+                                 distribution=MassDistribution(nodes=2, worst_points=2))
     f_ref = prob.reference("AW_seat_mean").fun
     for r in rows:
         assert r["error"] == "" and int(r["nfev"]) == 30
