@@ -420,16 +420,27 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     import qcar_gym
     import qcar_gym.problem as problem_module
 
-    # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/test_reference.py):
-    # a 5^4 first-phase grid instead of 9^4 makes the solve about 3x cheaper. The optimum it gives is kept in a
-    # memo of this test only (set back afterwards), so no later test sees it.
+    # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/test_reference.py and
+    # tests/test_problem.py check that): the solver is replaced by a counted stand-in that "solves" each objective
+    # at the classic lower design (1 evaluation instead of ~1.5 CPU-s of grid and polishing). Its results go to a
+    # memo of this test only (set back afterwards), so no later test sees them.
+    from qcar_gym.reference import ReferenceResult
+
     monkeypatch.setattr(problem_module, "_SOLVED", {})
-    monkeypatch.setattr(problem_module.Problem, "reference_grid", property(lambda self: 5))
+    solves = []
+
+    def stand_in(self, names, **kwargs):
+        solves.append((self.fingerprint(), tuple(names)))
+        x = self.classic["lower"]
+        return {k: ReferenceResult(x=x, fun=float(self.objective(k)(x)[0]), nfev=1) for k in names}
+
+    monkeypatch.setattr(problem_module.Problem, "solve_references", stand_in)
     out = tmp_path / "out"
     config = cfg.load_config(_write(tmp_path, OVERRIDDEN, out))[0]
     runner.run_sweep(config, progress=False)
     saved = json.loads((out / runner.REFERENCES_FILE).read_text())
     prob = qcar_gym.make_problem("paper", m=80.0)
+    assert len(solves) == 1 and solves[0][0] == prob.fingerprint() and "SD" in solves[0][1]  # solved once
     # the file holds the optimum this process solved for this problem (memoised by fingerprint, a hash of the
     # parameters: an entry of another problem would not be found under it) and the objective at its design
     sd = saved[prob.fingerprint()]["SD"]
@@ -442,8 +453,10 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
         raise AssertionError(f"reference of {name!r} solved again")
 
     monkeypatch.setattr(problem_module.Problem, "solve_reference", no_solving)
+    solves.clear()
     row = runner.execute_run(runner.plan_runs(config)[0], out)
     assert row["error"] is None and row["f_ref"] == saved[prob.fingerprint()]["SD"]["fun"]
+    assert solves == []  # nothing solved through solve_references either
     # and so does the report (tables only: figures are tested elsewhere): its reference row is the saved optimum
     text = report.write_report(out, figures=False).read_text()
     assert f"| SD | reference optimum | {sd['x'][0]:.6g} | {sd['x'][1]:.6g} |" in text
