@@ -37,9 +37,11 @@ def ivp_series(params: Params, x: np.ndarray, road) -> dict[str, np.ndarray]:
         return [vt, vp, vs, vu, ft / p.m_t, fp / p.m_p, fs / p.m_s, fu / p.m_u]
 
     scale = max(np.abs(z_r_samples).max(), 1e-3)
-    # The road has a kink at every sample: max_step = dt keeps every step inside one or two sample intervals.
+    # A sampled road has a kink at every sample: max_step = dt keeps every step inside one or two sample intervals.
+    # A step (z_r[0] = h, then constant) has none after t = 0, and the solver picks its own steps.
+    kinks = np.any(z_r_samples[1:] != z_r_samples[1])
     sol = solve_ivp(rhs, (0, p.T), np.zeros(8), method="DOP853", t_eval=t_s, rtol=1e-12, atol=1e-15 * scale,
-                    max_step=p.dt)
+                    max_step=p.dt if kinks else np.inf)
     y = sol.y
     acc = np.array([rhs(t, y[:, k])[4:] for k, t in enumerate(t_s)]).T
     return {"z": y[:4], "a": acc, "z_r": z_r_samples}
@@ -50,8 +52,8 @@ def paper():
     return make_params()
 
 
-# The full check (3 designs over the paper's 5 s, 8 s of solve_ivp on the 2-core machine) runs with -m slow; the default
-# suite checks one design over 2 s (the integrals' exactness does not depend on the horizon).
+# The full check (3 designs over the paper's 5 s, about 1 CPU-s of solve_ivp) runs with -m slow; the default suite
+# checks one design over 2 s (the integrals' exactness does not depend on the horizon).
 @pytest.mark.parametrize("n_designs, T", [(1, 2.0), pytest.param(3, 5.0, marks=pytest.mark.slow)])
 def test_step_metrics_match_solve_ivp(paper, n_designs, T):
     p = paper.replace(T=T)
