@@ -51,7 +51,8 @@ def test_build_writes_csv_parquet_and_card(small_ride_dataset):
 
 def test_interrupted_build_keeps_rows_and_resumes(tmp_path):
     # two seeded conditions: the first row is solved, then the build is interrupted; the rerun solves the second only
-    sampling = Sampling("uniform", n=2, seed=8)
+    # (seed 5 draws the driver masses of small_ride_dataset's first two rows, whose kept grids then serve the solves)
+    sampling = Sampling("uniform", n=2, seed=5)
     solved = []
 
     def stop_after_one(i, row):
@@ -67,7 +68,7 @@ def test_interrupted_build_keeps_rows_and_resumes(tmp_path):
     assert again == [1]  # only the unfinished row is solved
     d = read_dataset(tmp_path)
     assert len(d) == 2 and d.card["rows_solved_this_call"] == 1
-    want = qcar_gym.condition_space("ride").sample(np.random.default_rng(8), 2)
+    want = qcar_gym.condition_space("ride").sample(np.random.default_rng(5), 2)
     assert d.columns["road_class"].tolist() == want["road_class"].tolist()
     with pytest.raises(ValueError, match="holds another dataset"):
         build_dataset("ride", tmp_path, sampling=Sampling("uniform", n=2, seed=0), progress=False)
@@ -89,7 +90,8 @@ def test_cli_and_config(tmp_path, capsys):
     grid = dataset_config_from_dict({"dataset": {"sampling": "grid", "levels": {"m": 1, "speed": 2}}})
     assert grid.sampling_spec().levels == (("m", 1), ("speed", 2))
     assert len(grid.sampling_spec().conditions(qcar_gym.condition_space("ride"))["m"]) == 10
-    cfg.write_text('[dataset]\nproblem = "ride"\nn = 2\nseed = 3\n'
+    # seed 5: the first driver mass of small_ride_dataset, whose kept grids serve the solve
+    cfg.write_text('[dataset]\nproblem = "ride"\nn = 2\nseed = 5\n'
                    f'out = "{tmp_path / "u"}"\n[dataset.problem_kwargs]\ns_max = 0.05\n')
     c = load_dataset_config(cfg)
     assert c.n == 2 and dict(c.problem_kwargs) == {"s_max": 0.05}
@@ -97,7 +99,7 @@ def test_cli_and_config(tmp_path, capsys):
     assert "wrote 1 conditions" in capsys.readouterr().out
     card = json.loads((tmp_path / "u" / "card.json").read_text())
     assert card["problem_kwargs"] == {"s_max": 0.05} and card["sampling"] == {
-        "method": "uniform", "n": 1, "seed": 3, "generator": "numpy.random.default_rng"}
+        "method": "uniform", "n": 1, "seed": 5, "generator": "numpy.random.default_rng"}
     with pytest.raises(ValueError, match=r"unknown key\(s\) \['size'\]"):
         dataset_config_from_dict({"dataset": {"size": 3}})
     with pytest.raises(ValueError, match="sampling method"):
