@@ -102,7 +102,7 @@ def test_regret_is_nonnegative_and_zero_at_the_reference_design():
 
 def test_regret_off_the_grid_uses_the_solver():
     env = gym.make(ID, regret_info=True)
-    cond = {"m": 72.3, "speed": 17.0, "road_class": "B"}
+    cond = {"m": 95.0, "speed": 17.0, "road_class": "B"}  # 17 m/s lies between the dataset's speed levels
     ref = qcar_gym.reference_for("ride", cond, "AW_seat")
     env.reset(options={"conditions": cond})
     _, _, _, _, step = env.step(design_to_action(ref.x, env.unwrapped.task.bounds))
