@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import positive_finite
+from .simulate import foh_recurrence
 
 # ISO 2631-1:1997 Table 3, weighting Wk: corner frequencies [Hz] and quality factors.
 F1, F2, F3, F4, F5, F6 = 0.4, 100.0, 12.5, 12.5, 2.37, 3.35
@@ -200,22 +201,8 @@ def wk_filter_sampled(a, dt: float) -> np.ndarray:
     ss = wk_state_space()
     Phi, G0, G1 = foh_matrices(ss.A, ss.b, dt)
     flat = a.reshape(-1, a.shape[-1])
-    rows, K = flat.shape
-    N = ss.A.shape[0]
-    xs = np.empty((K, rows, N))  # filter states at every sample, from rest
-    xs[0] = 0.0
-    PhiT = Phi.T.copy()
-    chunk = max(1, 8192 // rows)  # the input terms of a chunk of steps formed at once: two calls fewer per step
-    for k0 in range(0, K - 1, chunk):
-        k1 = min(k0 + chunk, K - 1)
-        u0 = flat[:, k0:k1].T[:, :, None] * G0  # (steps, rows, N)
-        u1 = flat[:, k0 + 1 : k1 + 1].T[:, :, None] * G1
-        for j, k in enumerate(range(k0, k1)):
-            x = xs[k + 1]
-            np.matmul(xs[k], PhiT, out=x)
-            x += u0[j]
-            x += u1[j]
-    return (np.moveaxis(xs, 0, -1).transpose(0, 2, 1) @ ss.c + ss.d * flat).reshape(a.shape)
+    xs = foh_recurrence(Phi, G0, G1, flat.T)  # (samples, rows, N) filter states, from rest
+    return (np.moveaxis(xs, 0, 1) @ ss.c + ss.d * flat).reshape(a.shape)
 
 
 def vibration_metrics(aw: np.ndarray, dt: float, *, window: float = MTVV_WINDOW) -> dict[str, np.ndarray]:

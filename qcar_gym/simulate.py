@@ -84,34 +84,48 @@ def foh_discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray,
     return Phi, F1 - F2 / dt, F2 / dt
 
 
-_FOH_CHUNK = 8192  # (steps x designs) of input terms formed at once by foh_states: 0.5 MB per term
+_FOH_CHUNK = 8192  # (steps x rows) of input terms formed at once by foh_recurrence: 0.5 MB per term
+
+
+def foh_recurrence(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """States ``(K, rows, N)`` of ``x[k+1] = Phi x[k] + G0 u[k] + G1 u[k+1]``, ``x[0] = 0``, for inputs ``u``
+    ``(K, rows)`` (or ``(K, 1)``: one record for every row).
+
+    ``Phi`` is one ``(N, N)`` matrix for every row or one per row ``(rows, N, N)``; ``G0, G1`` ``(N,)`` or
+    ``(rows, N)``. The input terms of a chunk of steps are formed together (the same products as one step at a
+    time) and each step writes into its own slot: three numpy calls per step, the additions in the recurrence's
+    order, so the same bits as stepping one sample at a time.
+    """
+    K = u.shape[0]
+    rows = max(u.shape[1], Phi.shape[0] if Phi.ndim == 3 else 1)
+    N = Phi.shape[-1]
+    xs = np.empty((K, rows, N))
+    xs[0] = 0.0
+    PhiT = np.ascontiguousarray(np.swapaxes(Phi, -1, -2))
+    chunk = max(1, _FOH_CHUNK // rows)
+    for k0 in range(0, K - 1, chunk):
+        k1 = min(k0 + chunk, K - 1)
+        u0 = G0 * u[k0:k1, :, None]  # (steps, rows, N)
+        u1 = G1 * u[k0 + 1 : k1 + 1, :, None]
+        for j, k in enumerate(range(k0, k1)):
+            x = xs[k + 1]
+            if PhiT.ndim == 3:
+                np.einsum("ni,nij->nj", xs[k], PhiT, out=x)
+            else:
+                np.matmul(xs[k], PhiT, out=x)
+            x += u0[j]
+            x += u1[j]
+    return xs
 
 
 def foh_states(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, z_r: np.ndarray) -> np.ndarray:
     """States ``(n, K, N)`` of ``n`` discretised systems driven by one input record ``z_r`` ``(K,)``, from rest.
 
     The first-order-hold recurrence ``x[k+1] = Phi x[k] + G0 z_r[k] + G1 z_r[k+1]``, ``x[0] = 0``, with ``Phi``
-    ``(n, N, N)`` and ``G0, G1`` ``(n, N)`` (as :func:`foh_discretize` gives them), all rows in one batched step.
+    ``(n, N, N)`` and ``G0, G1`` ``(n, N)`` (as :func:`foh_discretize` gives them), all rows in one batched step
+    (:func:`foh_recurrence`).
     """
-    n, N = Phi.shape[0], Phi.shape[1]
-    K = z_r.shape[0]
-    xs = np.empty((K, n, N))
-    xs[0] = 0.0
-    PhiT = np.ascontiguousarray(np.swapaxes(Phi, 1, 2))
-    # The input terms G0 z_r[k] and G1 z_r[k+1] of a chunk of steps are formed together (the same products as one
-    # step at a time), and each step writes into its own slot: three numpy calls per step instead of six, the same
-    # additions in the same order, so the same bits.
-    chunk = max(1, _FOH_CHUNK // n)
-    for k0 in range(0, K - 1, chunk):
-        k1 = min(k0 + chunk, K - 1)
-        u0 = G0 * z_r[k0:k1, None, None]  # (steps, n, N)
-        u1 = G1 * z_r[k0 + 1 : k1 + 1, None, None]
-        for j, k in enumerate(range(k0, k1)):
-            x = xs[k + 1]
-            np.einsum("ni,nij->nj", xs[k], PhiT, out=x)
-            x += u0[j]
-            x += u1[j]
-    return np.moveaxis(xs, 0, 1)
+    return np.moveaxis(foh_recurrence(Phi, G0, G1, z_r[:, None]), 0, 1)
 
 
 def simulate(params: Params, X: np.ndarray, z_r: np.ndarray, m: np.ndarray | None = None) -> Response:
@@ -140,4 +154,4 @@ def simulate(params: Params, X: np.ndarray, z_r: np.ndarray, m: np.ndarray | Non
     )
 
 
-__all__ = ["Response", "foh_discretize", "simulate", "IT", "IP", "IS", "IU"]
+__all__ = ["Response", "foh_discretize", "foh_recurrence", "foh_states", "simulate", "IT", "IP", "IS", "IU"]
