@@ -49,7 +49,8 @@ def test_bound_is_exact_on_its_grid(label):
 
 # robust slow-marked (each design costs 4 masses): the same rule and function as the ride case, whose default test
 # stays; the robust env's reward test covers the robust problem's default penalty
-@pytest.mark.parametrize("label, n", [("ride-95kg-33ms", 5_000), pytest.param("ride-95kg-33ms", 20_000, marks=pytest.mark.slow),
+@pytest.mark.parametrize("label, n", [("ride-95kg-33ms", 5_000),
+                                      pytest.param("ride-95kg-33ms", 20_000, marks=pytest.mark.slow),
                                       pytest.param("robust", 5_000, marks=pytest.mark.slow)])
 def test_default_weight_is_exact_on_a_denser_sample(label, n):
     """Off the rule's grid: a seeded sample with each coordinate on a face or inside (1/3 each: box optima sit on
