@@ -44,7 +44,7 @@ def atomic_savefig(fig, path: str | pathlib.Path, **kwargs) -> None:
 
     ``fig.tight_layout()`` leaves a placeholder layout engine on the figure, and ``savefig`` runs a whole extra
     (non-rendering) draw before saving a figure that has any engine; the layout is already done, so the
-    placeholder is dropped first: the same bytes, and `qcar ride`'s and `qcar reproduce`'s eight figures took
+    placeholder is dropped first: the same bytes, and ``qcar ride``'s and ``qcar reproduce``'s eight figures took
     3.9-4.9 CPU-s instead of 5.4-5.7 (four runs of each, interleaved, in a slow spell of the machine)."""
     _drop_placeholder_layout(fig)
     path = pathlib.Path(path)
