@@ -10,7 +10,7 @@ For an :class:`~experiments.config.AmortisedSpec` the track
    deterministic, best FEASIBLE value);
 3. scores a design ``x`` at condition ``c`` by the contextual env's penalised objective ``s(x, c) = f(x, c) +
    P v(x, c)`` (``v`` the total constraint violation; ``P`` the spec's ``penalty``, default the project's one
-   exact-penalty rule pooled over the test conditions, :func:`qcar_gym.penalty.penalty_over_conditions`: exact on
+   exact-penalty rule pooled over the test conditions, :func:`qcar_gym.problems.penalty.penalty_over_conditions`: exact on
    its grid at every test condition), so that ``regret = s(x, c) - f*(c) >= 0`` up to the solver's accuracy;
 4. runs each method for each seed index and records the test-set regrets against the TOTAL evaluations the method
    used to produce its designs (a curve):
@@ -52,8 +52,8 @@ from typing import Any
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_write_text
-from qcar_gym.penalty import penalty_over_conditions, penalty_rule
+from qcar_gym.utils.fileio import atomic_write_text
+from qcar_gym.problems.penalty import penalty_over_conditions, penalty_rule
 
 from .config import AmortisedSpec, ExperimentConfig
 from .runner import run_seed
@@ -126,7 +126,7 @@ def draw_test_set(spec: AmortisedSpec, master_seed: int, objective: str) -> tupl
 
 def held_out_definition(spec: AmortisedSpec, master_seed: int) -> dict:
     """Everything the test set (conditions, optima, penalty) depends on: a saved one is reused when it matches."""
-    from qcar_gym.reference import CONSTRAINED_SOLVER_VERSION, SOLVER_VERSION
+    from qcar_gym.references.solver import CONSTRAINED_SOLVER_VERSION, SOLVER_VERSION
 
     track = spec.to_dict()
     return {"track": {k: track[k] for k in ("name", "problem", "objective", "test_size", "ranges", "penalty")},

@@ -11,12 +11,12 @@ import pathlib
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_savefig
+from qcar_gym.utils.fileio import atomic_savefig
 
 from .amortised import read_method
 from .config import AmortisedSpec, ExperimentConfig
 
-_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 #: Regrets are drawn no lower than this (log axis).
 PLOT_FLOOR = 1e-7

@@ -25,8 +25,8 @@ import numpy as np
 from scipy import signal
 
 import qcar_gym
-from qcar_gym.metrics import METRICS, crest_factor, trapezoid
-from qcar_gym.model import IS, IT, IU, state_space
+from qcar_gym.metrics.definitions import METRICS, crest_factor, trapezoid
+from qcar_gym.model.state_space import IS, IT, IU, state_space
 
 
 def lsim_metrics(prob: qcar_gym.Problem, x: np.ndarray) -> dict[str, float]:

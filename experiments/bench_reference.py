@@ -14,9 +14,9 @@ Then the constrained solver (version 2: a 9^4 grid) on the ride problem's ``AW_s
 the robust problem's default, each against version 1's 11^4 grid in the same run (``grid=11``; the feasibility
 margin is in both), with the optima's relative difference. ``--constrained-only`` runs just that part.
 
-``--dataset`` instead solves the shipped ride dataset's 150 conditions again (``qcar_gym.dataset.solve_row``, its
+``--dataset`` instead solves the shipped ride dataset's 150 conditions again (``qcar_gym.problems.datasets.solve_row``, its
 shipped rows switched off so that the solver runs) with the ride problem's kept grids and without them
-(``qcar_gym.ride.CACHED_GRIDS`` emptied), CPU seconds in the same run, and the rows' largest difference.
+(``qcar_gym.problems.ride.problem.CACHED_GRIDS`` emptied), CPU seconds in the same run, and the rows' largest difference.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qcar_gym  # noqa: E402
-from qcar_gym.metrics import MIXED_TERMS, mixed_objective  # noqa: E402
-from qcar_gym.reference import reference_minimum  # noqa: E402
+from qcar_gym.metrics.definitions import MIXED_TERMS, mixed_objective  # noqa: E402
+from qcar_gym.references.solver import reference_minimum  # noqa: E402
 
 
 def solve_new(prob, mixed: bool):
@@ -79,7 +79,7 @@ def constrained() -> None:
     """Constrained solver version 2 (9^4 grid) against version 1's 11^4 grid, CPU seconds in the same run: each ride
     condition cold (no grid kept in the process) and warm (the same driver mass solved before at another road: the
     ride problem keeps the grid's unit-density variances per parameter set, so only the polish is left)."""
-    from qcar_gym.ride import clear_grid_cache
+    from qcar_gym.problems.ride.problem import clear_grid_cache
 
     cases = [("ride m=65 C 25 m/s", "ride", dict(), "AW_seat"),
              ("ride m=95 B 15 m/s", "ride", dict(m=95.0, road_class="B", speed=15.0), "AW_seat"),
@@ -113,10 +113,10 @@ def constrained() -> None:
 
 def dataset_rebuild() -> None:
     """The shipped ride dataset's conditions solved again, with the kept grids and without, in the same run."""
-    import qcar_gym.conditions as conditions
-    import qcar_gym.problem as problem_module
-    import qcar_gym.ride as ride
-    from qcar_gym.dataset import shipped_dataset, solve_row
+    import qcar_gym.problems.conditions as conditions
+    import qcar_gym.problems.paper.problem as problem_module
+    import qcar_gym.problems.ride.problem as ride
+    from qcar_gym.problems.datasets import shipped_dataset, solve_row
 
     d = shipped_dataset("ride")
     conds = [{k: d.columns[k][i].item() for k in ("m", "speed", "road_class")} for i in range(len(d))]

@@ -6,7 +6,7 @@ per design, on one core (CPU time of this process, so other load on the machine 
 Prints designs/s of ``RideProblem.evaluate`` (metrics and constraints: one pass) for batches of 1, 100 and
 10 000 random designs of the default ride problem, the same for the per-design Lyapunov baseline (the real
 24-state road-relative model with the Wk filter appended for seat and head,
-:func:`qcar_gym.stationary.lyapunov_metrics`), their ratio, and the largest relative difference between the two.
+:func:`qcar_gym.metrics.stationary.lyapunov_metrics`), their ratio, and the largest relative difference between the two.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import argparse  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qcar_gym  # noqa: E402
-from qcar_gym.stationary import STATIONARY_METRICS, lyapunov_metrics, stationary_metrics  # noqa: E402
+from qcar_gym.metrics.stationary import STATIONARY_METRICS, lyapunov_metrics, stationary_metrics  # noqa: E402
 
 from experiments.timing import best_cpu_time  # noqa: E402
 

@@ -3,7 +3,7 @@ recurrence on the same samples, one core.
 
     python experiments/bench_road.py [--naive-designs 2000] [--repeat 3]
 
-The baseline is :func:`qcar_gym.simulate.simulate` (the exact 8x8 FOH recursion ``x_{k+1} = Phi x_k +
+The baseline is :func:`qcar_gym.model.simulate.simulate` (the exact 8x8 FOH recursion ``x_{k+1} = Phi x_k +
 G0 u_k + G1 u_{k+1}`` vectorised over designs, chunks of 500) followed by the trapezoid metrics. Prints
 designs/s (CPU time, ``time.process_time``) of ``road_metrics`` at batches of 100 and 10 000, the baseline's,
 their ratio, and the largest relative difference between the two over the baseline's designs.
@@ -21,9 +21,9 @@ import argparse  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qcar_gym  # noqa: E402
-from qcar_gym.metrics import METRICS, response_metrics  # noqa: E402
-from qcar_gym.road_metrics import road_metrics  # noqa: E402
-from qcar_gym.simulate import simulate  # noqa: E402
+from qcar_gym.metrics.definitions import METRICS, response_metrics  # noqa: E402
+from qcar_gym.metrics.road import road_metrics  # noqa: E402
+from qcar_gym.model.simulate import simulate  # noqa: E402
 
 from experiments.timing import best_cpu_time  # noqa: E402
 

@@ -1,6 +1,6 @@
 """qcar bench and qcar report (the benchmark runner and its report).
 
-Exit statuses of qcar bench (constants in :mod:`qcar_gym.exitcodes`):
+Exit statuses of qcar bench (constants in :mod:`qcar_gym.utils.exitcodes`):
 
 * 0..63: the number of failed runs, capped at 63 (0 when every run succeeded);
 * 64: a usage or config error, or a damaged input file (each message names the field or file);
@@ -20,7 +20,7 @@ import os
 import signal
 import sys
 
-from qcar_gym.exitcodes import (
+from qcar_gym.utils.exitcodes import (
     EXIT_INTERRUPTED,
     EXIT_IOERR,
     EXIT_SOFTWARE,
@@ -165,8 +165,8 @@ def cmd_front(args: argparse.Namespace) -> int:
     import json
 
     import qcar_gym
-    from qcar_gym.fileio import atomic_write_text
-    from qcar_gym.pareto import FrontOptions, compute_front
+    from qcar_gym.utils.fileio import atomic_write_text
+    from qcar_gym.references.pareto import FrontOptions, compute_front
 
     prob = qcar_gym.make_problem(args.problem)
     front = compute_front(prob, args.pair, options=FrontOptions(n_eps=args.n_eps),

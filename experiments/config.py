@@ -19,7 +19,7 @@ output folder::
     # [problems.overrides]     any Params field, e.g. m = 80.0
 
     [[problems]]
-    problem = "robust"   # one seat for a driver-mass distribution (qcar_gym.robust)
+    problem = "robust"   # one seat for a driver-mass distribution (qcar_gym.problems.robust.problem)
     objective = "AW_seat"  # a base metric (read with statistic) or explicit: AW_seat_mean, AW_seat_worst, ...
     statistic = "mean"   # or "worst"; optional: base = "ride" (default) or "paper", the base's scenario keys
     distribution = "uniform"   # or "normal", or a table {kind, lo, hi, mean, sd, nodes, worst_points}
@@ -53,7 +53,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
-from qcar_gym.problem import OBJECTIVES, objective_key
+from qcar_gym.problems.paper.problem import OBJECTIVES, objective_key
 
 #: Path of the default config (the paper's comparison) inside the package.
 DEFAULT_CONFIG = "default.toml"
@@ -75,7 +75,7 @@ def _scenario_keys(problem: str, table: dict | None = None) -> tuple[str, ...]:
     """Scenario keywords a ``[[problems]]`` table of a registered problem may give beside ``overrides`` (for
     the robust problem: ``base, statistic, distribution`` and its base problem's own, ride by default)."""
     if problem == "ride":
-        from qcar_gym.ride import SCENARIO_FIELDS
+        from qcar_gym.problems.ride.problem import SCENARIO_FIELDS
 
         return SCENARIO_FIELDS
     if problem == "robust":
@@ -208,7 +208,7 @@ class ProblemSpec:
         Road scenario name of the paper problem (``"step"``, ``"bump"``, ``"iso8608"``); ``"iso8608"`` for
         the ride problem (its road is always the stationary ISO 8608 one).
     road_kwargs, overrides : Table
-        Road arguments (paper problem) and :class:`~qcar_gym.params.Params` overrides (frozen mappings).
+        Road arguments (paper problem) and :class:`~qcar_gym.model.params.Params` overrides (frozen mappings).
     preset : str
         Parameter preset of the paper problem (``"paper"``).
     problem : str
@@ -217,7 +217,7 @@ class ProblemSpec:
     scenario : Table
         The ride problem's scenario keywords ``road_class``, ``speed``, ``s_max`` (those given; the rest take
         the problem's defaults); the robust problem's ``base``, ``statistic``, ``distribution`` (a name or a
-        table of :class:`qcar_gym.robust.MassDistribution` fields) and its base's scenario keywords. Empty for
+        table of :class:`qcar_gym.problems.robust.problem.MassDistribution` fields) and its base's scenario keywords. Empty for
         the paper problem. The robust problem's ``objective`` is stored explicit (``AW_seat_mean``).
     """
 
@@ -239,7 +239,7 @@ class ProblemSpec:
                                          road_kwargs=_thaw(self.road_kwargs) or None, **_thaw(self.overrides))
         kw = _thaw(self.scenario) or {}
         if self.problem == "robust" and isinstance(kw.get("distribution"), dict):
-            from qcar_gym.robust import MassDistribution
+            from qcar_gym.problems.robust.problem import MassDistribution
 
             kw["distribution"] = MassDistribution(**kw["distribution"])
         return qcar_gym.make_problem(self.problem, **kw, **(_thaw(self.overrides) or {}))
@@ -357,7 +357,7 @@ class AmortisedSpec:
     options: Table = _NO_ENTRIES
 
     def __post_init__(self) -> None:
-        from qcar_gym.conditions import condition_space
+        from qcar_gym.problems.conditions import condition_space
 
         _label("amortised.name", self.name)
         if not isinstance(self.problem, str):
@@ -398,7 +398,7 @@ class AmortisedSpec:
 
     def space(self):
         """The condition space train and test conditions are drawn from (the problem's, restricted)."""
-        from qcar_gym.conditions import condition_space
+        from qcar_gym.problems.conditions import condition_space
 
         try:
             return condition_space(self.problem).restrict(**(_thaw(self.ranges) or {}))
@@ -531,7 +531,7 @@ def _problem(i: int, table: Any) -> ProblemSpec:
     try:
         objective = objective_key(table["objective"])
     except ValueError as exc:
-        from qcar_gym.ride import RideProblem
+        from qcar_gym.problems.ride.problem import RideProblem
 
         hint = (f" ({table['objective']!r} is an objective of the ride problem: add problem = \"ride\")"
                 if table["objective"] in RideProblem.objective_names else "")
@@ -539,8 +539,8 @@ def _problem(i: int, table: Any) -> ProblemSpec:
     road = table.get("road", "step")
     if not isinstance(road, str):
         raise ValueError(f"{where}.road must be a road name string, got {road!r}")
-    from qcar_gym.params import Params
-    from qcar_gym.roads import ROADS
+    from qcar_gym.model.params import Params
+    from qcar_gym.model.roads import ROADS
 
     for key, cls in (("overrides", Params), ("road_kwargs", ROADS.get(road))):
         if isinstance(table.get(key), dict) and cls is not None:
@@ -583,12 +583,12 @@ def _other_problem(where: str, problem: str, table: dict) -> ProblemSpec:
     if not isinstance(objective, str):
         raise ValueError(f"{where}.objective must be an objective name string, got "
                          f"{type(objective).__name__} {objective!r}")
-    from qcar_gym.params import Params
+    from qcar_gym.model.params import Params
 
     if isinstance(table.get("overrides"), dict):
         _check_field_types(f"{where}.overrides", table["overrides"], Params)
     if problem == "ride" or (problem == "robust" and table.get("base", "ride") == "ride"):
-        from qcar_gym.ride import SCENARIO_FIELDS, RideScenario
+        from qcar_gym.problems.ride.problem import SCENARIO_FIELDS, RideScenario
 
         _check_field_types(where, {k: table[k] for k in SCENARIO_FIELDS if k in table}, RideScenario)
     road = "iso8608"
@@ -622,8 +622,8 @@ def _other_problem(where: str, problem: str, table: dict) -> ProblemSpec:
 
 def _check_robust_keys(where: str, table: dict) -> None:
     """Types of a robust table's own keys: ``base`` one of :data:`_ROBUST_BASES`, ``statistic`` a string,
-    ``distribution`` a name or a table of :class:`qcar_gym.robust.MassDistribution` fields."""
-    from qcar_gym.robust import MassDistribution
+    ``distribution`` a name or a table of :class:`qcar_gym.problems.robust.problem.MassDistribution` fields."""
+    from qcar_gym.problems.robust.problem import MassDistribution
 
     base = table.get("base", "ride")
     if base not in _ROBUST_BASES:
@@ -788,7 +788,7 @@ def read_saved_config(out_dir: str | pathlib.Path) -> ExperimentConfig:
 def _problems_of_objective(config: ExperimentConfig, name: str) -> list[ProblemSpec]:
     """The config's problems of objective ``name``; with none, one default problem of it: the paper problem on
     the step road for a paper objective, the default ride scenario for a ride objective."""
-    from qcar_gym.ride import RideProblem
+    from qcar_gym.problems.ride.problem import RideProblem
 
     key = objective_key(name) if name in ("J_mixed", *OBJECTIVES) else name
     matching = [p for p in config.problems if p.objective == key]
@@ -881,7 +881,7 @@ class DatasetConfig:
     problem_kwargs: Table = _NO_ENTRIES
 
     def __post_init__(self) -> None:
-        from qcar_gym.conditions import condition_space
+        from qcar_gym.problems.conditions import condition_space
 
         if not isinstance(self.problem, str):
             raise ValueError(f"dataset.problem must be a problem name string, got {self.problem!r}")
@@ -893,8 +893,8 @@ class DatasetConfig:
         self.sampling_spec()  # validates sampling, n, seed, levels
 
     def sampling_spec(self):
-        """The :class:`qcar_gym.dataset.Sampling` of this config."""
-        from qcar_gym.dataset import Sampling
+        """The :class:`qcar_gym.problems.datasets.Sampling` of this config."""
+        from qcar_gym.problems.datasets import Sampling
 
         return Sampling(method=self.sampling, n=self.n, seed=self.seed, levels=tuple(_thaw(self.levels) and
                                                                                     sorted(_thaw(self.levels).items())))

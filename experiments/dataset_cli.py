@@ -12,7 +12,7 @@ import argparse
 import pathlib
 import sys
 
-from qcar_gym.exitcodes import EXIT_INTERRUPTED
+from qcar_gym.utils.exitcodes import EXIT_INTERRUPTED
 
 #: Grid levels of the datasets shipped in the package, per problem.
 PACKAGE_LEVELS: dict[str, dict[str, int]] = {"paper": {"m": 7}, "ride": {"m": 5, "speed": 6}}
@@ -32,7 +32,7 @@ def _levels(text: str) -> dict[str, int]:
 
 
 def cmd_dataset(args: argparse.Namespace) -> int:
-    from qcar_gym.dataset import SHIPPED, build_dataset, read_dataset
+    from qcar_gym.problems.datasets import SHIPPED, build_dataset, read_dataset
 
     from .config import DatasetConfig, Table, load_dataset_config
 

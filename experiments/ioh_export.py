@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_write_text
+from qcar_gym.utils.fileio import atomic_write_text
 
 from .config import read_saved_config
 from .runner import load_references, plan_runs, read_result, read_trace, run_paths

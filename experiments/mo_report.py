@@ -21,10 +21,10 @@ import pathlib
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_savefig, atomic_write_text
-from qcar_gym.pareto import nondominated_mask, reference_front
+from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
+from qcar_gym.references.pareto import nondominated_mask, reference_front
 
-_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 #: Reference point of the hypervolume in normalised objective space.
 HV_REFERENCE = (1.1, 1.1)

@@ -24,7 +24,7 @@ import traceback
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_write_bytes, atomic_write_text
+from qcar_gym.utils.fileio import atomic_write_bytes, atomic_write_text
 
 from .config import _positive_int
 

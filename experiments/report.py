@@ -41,12 +41,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_savefig, atomic_write_text
+from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
 
 from .config import ExperimentConfig, ProblemSpec, read_saved_config
 from .runner import load_references, plan_runs, read_result, read_trace, run_paths
 
-_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 FIXED_BUDGETS: tuple[int, ...] = (50, 100, 200, 500, 1000, 2000)
 ERT_TARGETS: tuple[float, ...] = tuple(10.0 ** -k for k in range(1, 9))

@@ -45,7 +45,7 @@ from importlib import metadata
 
 import numpy as np
 
-from qcar_gym.fileio import atomic_write_bytes, atomic_write_text
+from qcar_gym.utils.fileio import atomic_write_bytes, atomic_write_text
 
 from .config import ExperimentConfig, OptimizerSpec, ProblemSpec
 
@@ -299,7 +299,7 @@ REFERENCES_FILE = "references.json"
 
 def load_references(out_dir: str | pathlib.Path) -> None:
     """Make the sweep's shared reference optima (``references.json``) known to this process, if there are any."""
-    from qcar_gym.problem import import_references
+    from qcar_gym.problems.paper.problem import import_references
 
     path = pathlib.Path(out_dir) / REFERENCES_FILE
     data = _read_references(path)
@@ -332,8 +332,8 @@ def share_references(runs: list[RunSpec], out_dir: pathlib.Path, progress: bool 
     workers and the report (off the paper scenario the reference solver takes seconds to minutes per
     objective; the paper preset's are in the package cache). A problem that cannot even be built is left to
     its runs, which record the error."""
-    from qcar_gym.metrics import MIXED_TERMS
-    from qcar_gym.problem import _load_cache, export_references
+    from qcar_gym.metrics.definitions import MIXED_TERMS
+    from qcar_gym.problems.paper.problem import _load_cache, export_references
 
     load_references(out_dir)
     path = out_dir / REFERENCES_FILE

@@ -3,7 +3,7 @@
 Start-up is kept light: at import time this module loads argparse, json and numpy only; each subcommand imports
 what it needs when it runs (``qcar evaluate`` never loads cma, matplotlib, torch or Dask). The benchmark
 subcommands' parsers come from :mod:`experiments.cli`, imported when the parser is built (the core package never
-imports ``experiments`` at module import time). Exit statuses: :mod:`qcar_gym.exitcodes`.
+imports ``experiments`` at module import time). Exit statuses: :mod:`qcar_gym.utils.exitcodes`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from .exitcodes import EXIT_IOERR, EXIT_USAGE
+from qcar_gym.utils.exitcodes import EXIT_IOERR, EXIT_USAGE
 
 DESCRIPTION = ("qcar: evaluate a seat/suspension design, reproduce the paper's Table 1 and figures, recompute "
                "the reference optima, and run or report the optimiser benchmark.")
@@ -32,7 +32,7 @@ def _version() -> str:
     try:
         return metadata.version("qcar-gym")
     except metadata.PackageNotFoundError:  # run from a source tree that is not installed
-        from . import __version__
+        from qcar_gym import __version__
 
         return __version__
 
@@ -59,7 +59,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from .problem import make_problem
+    from qcar_gym.problems.paper.problem import make_problem
 
     x = np.array([args.k_c, args.c_c, args.k_s, args.c_s], dtype=float)
     scenario = {"road_class": args.road_class, "speed": args.speed, "s_max": args.s_max}
@@ -67,7 +67,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.problem == "paper":
         if given:
             raise ValueError(f"{', '.join(given)} apply to --problem ride only")
-        from .metrics import METRIC_UNITS
+        from qcar_gym.metrics.definitions import METRIC_UNITS
 
         prob = make_problem("paper")
         m = {k: float(v[0]) for k, v in prob.evaluate(x).items()}
@@ -107,14 +107,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _print_design(names, x) -> None:
-    from .params import DESIGN_UNITS
+    from qcar_gym.model.params import DESIGN_UNITS
 
     for name, v, unit in zip(names, x, DESIGN_UNITS):
         print(f"{name:>12} = {v:g} {unit}")
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from qcar_gym.reports.reproduce import reproduce
 
     paths = reproduce(args.out)
     print(f"wrote {len(paths)} files to {args.out}:")
@@ -124,8 +124,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_ride(args: argparse.Namespace) -> int:
-    from .ride import make_ride_problem
-    from .ride_figures import ride_figures
+    from qcar_gym.problems.ride.problem import make_ride_problem
+    from qcar_gym.reports.ride_figures import ride_figures
 
     scenario = {k: v for k, v in (("road_class", args.road_class), ("speed", args.speed), ("s_max", args.s_max))
                 if v is not None}
@@ -144,9 +144,10 @@ def _cmd_ride(args: argparse.Namespace) -> int:
 def _cmd_reference(args: argparse.Namespace) -> int:
     import pathlib
 
-    from .problem import _CACHE_FILE, write_reference_cache
+    from qcar_gym.problems.paper.problem import _CACHE_FILE, write_reference_cache
+    from qcar_gym.utils.fileio import package_data_path
 
-    package_cache = (pathlib.Path(__file__).parent / "data" / _CACHE_FILE).resolve()
+    package_cache = package_data_path(_CACHE_FILE).resolve()
     target = package_cache if args.write is None else pathlib.Path(args.write).resolve()
     if target == package_cache and not args.force_package_cache:
         raise ValueError(
@@ -207,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     from experiments import dataset_cli
 
     dataset_cli.register(sub)
-    from . import robust_report
+    from qcar_gym.reports import robust as robust_report
 
     robust_report.register(sub)
     return parser

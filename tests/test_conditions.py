@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.conditions import ConditionSpace
+from qcar_gym.problems.conditions import ConditionSpace
 from tolerances import STORED_G_ATOL, STORED_RTOL
 
 
@@ -180,15 +180,15 @@ def test_restrict_and_grid():
 def test_per_row_conditions_reach_the_ill_conditioned_fallback(name, monkeypatch):
     """With the condition-number limit at 0 every design takes the fallback (sampled response / Lyapunov solve):
     its per-row masses and road intensities must be those of each row."""
-    import qcar_gym.modes
-    import qcar_gym.stationary
+    import qcar_gym.model.modes
+    import qcar_gym.metrics.stationary
 
     prob = qcar_gym.make_problem(name)
     space = qcar_gym.condition_space(name)
     X = _designs(prob, 3, 8)
     c = space.sample(np.random.default_rng(9), 3)
-    monkeypatch.setattr(qcar_gym.modes, "COND_LIMIT", 0.0)
-    monkeypatch.setattr(qcar_gym.stationary, "COND_LIMIT", 0.0)
+    monkeypatch.setattr(qcar_gym.model.modes, "COND_LIMIT", 0.0)
+    monkeypatch.setattr(qcar_gym.metrics.stationary, "COND_LIMIT", 0.0)
     evaluate = prob.evaluate if name == "ride" else prob.metrics
     got = evaluate(X, conditions=c)
     monkeypatch.undo()
@@ -202,8 +202,8 @@ def test_per_row_conditions_reach_the_ill_conditioned_fallback(name, monkeypatch
 def test_ride_reference_at_a_shipped_condition_is_the_datasets_row(monkeypatch):
     """AW_seat at a condition of the shipped grid is read, not solved: the same design and value as the dataset's
     row (reference_for); a row without a feasible design raises as the solver does; SD_rms is not in the dataset."""
-    import qcar_gym.problem as problem_module
-    from qcar_gym.dataset import shipped_dataset
+    import qcar_gym.problems.paper.problem as problem_module
+    from qcar_gym.problems.datasets import shipped_dataset
 
     monkeypatch.setattr(problem_module, "_SOLVED", {})
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference",

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 import qcar_gym
-from qcar_gym.dataset import shipped_dataset
+from qcar_gym.problems.datasets import shipped_dataset
 from qcar_gym.envs.spaces import design_to_action
 
 ID = "qcar_gym/SeatSuspensionContext-v0"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.dataset import Sampling, build_dataset, read_dataset, shipped_dataset
+from qcar_gym.problems.datasets import Sampling, build_dataset, read_dataset, shipped_dataset
 from tolerances import STORED_G_ATOL
 from sampling import face_or_inside
 
@@ -156,7 +156,7 @@ def test_reference_for_serves_shipped_rows():
 def test_shipped_paper_dataset_holds_each_masss_optimum_and_ideal_point():
     """At the grid masses: the stored ideal point and J_mixed optimum are no worse than an independent seeded
     random sample evaluated per row at that mass (1e-6), and per-row J_mixed uses that ideal point."""
-    from qcar_gym.metrics import MIXED_TERMS, mixed_objective
+    from qcar_gym.metrics.definitions import MIXED_TERMS, mixed_objective
 
     d = shipped_dataset("paper")
     assert d is not None and d.columns["m"].tolist() == [50.0, 60.0, 70.0, 80.0, 90.0, 100.0, 110.0]

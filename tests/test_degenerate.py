@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import qcar_gym
-import qcar_gym.problem as problem_module
-from qcar_gym.resolution import SAMPLES_PER_PERIOD, modal_extremes
+import qcar_gym.problems.paper.problem as problem_module
+from qcar_gym.model.resolution import SAMPLES_PER_PERIOD, modal_extremes
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -34,7 +34,7 @@ def test_bounds_follow_from_the_eigenvalues():
     prob = qcar_gym.make_problem("paper")
     p = prob.params
     corners = np.array(list(itertools.product(*p.bounds)))
-    from qcar_gym.model import state_space
+    from qcar_gym.model.state_space import state_space
 
     lam = np.concatenate([np.linalg.eigvals(A) for A in state_space(p, corners)[0]])
     fastest, slowest = modal_extremes(p)

@@ -181,7 +181,7 @@ def test_vector_wrappers_work_with_the_next_step_autoreset_recipe():
 
 # ---- missing extras ------------------------------------------------------------------------------------------------
 def test_missing_stable_baselines3_names_the_rl_extra(monkeypatch):
-    from qcar_gym.extras import MissingExtraError
+    from qcar_gym.utils.extras import MissingExtraError
 
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
     monkeypatch.delitem(sys.modules, "stable_baselines3.common.vec_env", raising=False)
@@ -193,7 +193,7 @@ def test_missing_stable_baselines3_names_the_rl_extra(monkeypatch):
 
 
 def test_require_names_the_extra_of_each_optional_module(monkeypatch):
-    from qcar_gym.extras import MissingExtraError, require
+    from qcar_gym.utils.extras import MissingExtraError, require
 
     for module, extra in (("distributed", "dask"), ("torch", "rl"), ("pyarrow", "data")):
         monkeypatch.setitem(sys.modules, module, None)

@@ -418,13 +418,13 @@ name = "random"
 
 def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, monkeypatch):
     import qcar_gym
-    import qcar_gym.problem as problem_module
+    import qcar_gym.problems.paper.problem as problem_module
 
     # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/test_reference.py and
     # tests/test_problem.py check that): the solver is replaced by a counted stand-in that "solves" each objective
     # at the classic lower design (1 evaluation instead of ~1.5 CPU-s of grid and polishing). Its results go to a
     # memo of this test only (set back afterwards), so no later test sees them.
-    from qcar_gym.reference import ReferenceResult
+    from qcar_gym.references.solver import ReferenceResult
 
     monkeypatch.setattr(problem_module, "_SOLVED", {})
     solves = []

@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 
-from qcar_gym.fileio import atomic_savefig  # noqa: E402
+from qcar_gym.utils.fileio import atomic_savefig  # noqa: E402
 
 
 def _figure():

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from qcar_gym import iso2631
-from qcar_gym.iso2631 import comfort_labels, vibration_metrics, wk_filter_sampled, wk_gain
+from qcar_gym.metrics import iso2631
+from qcar_gym.metrics.iso2631 import comfort_labels, vibration_metrics, wk_filter_sampled, wk_gain
 
 # ISO 2631-1:1997 Table 3, Wk column (factor x 1000), as printed in the standard (3 significant digits).
 ISO_TABLE_WK = {
@@ -123,7 +123,7 @@ def test_weighted_response_of_the_model():
     weighted seat acceleration agrees with the sampled filter run on that acceleration (the two differ only in
     what is taken linear between samples: the road or the acceleration; at 0.2 ms that is < 1e-4 of the peak)."""
     import qcar_gym
-    from qcar_gym.simulate import simulate
+    from qcar_gym.model.simulate import simulate
 
     prob = qcar_gym.make_problem("paper", road="bump", T=2.0, dt=2e-4)
     X = np.array([prob.classic["lower"], prob.classic["upper"]])

@@ -170,7 +170,7 @@ def test_constrained_front_needs_methods_that_handle_constraints(tmp_path, capsy
 def test_constrained_front_records_violation_and_scores_only_feasible_designs(tmp_path):
     import qcar_gym
     from experiments.mo_report import indicator_curves, normalise
-    from qcar_gym.pareto import reference_front
+    from qcar_gym.references.pareto import reference_front
 
     out = tmp_path / "out"
     cfg = tmp_path / "mo.toml"

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym import pareto
-from qcar_gym.pareto import FrontOptions, epsilon_front, nondominated_mask, reference_front
+from qcar_gym.references import pareto
+from qcar_gym.references.pareto import FrontOptions, epsilon_front, nondominated_mask, reference_front
 from tolerances import STORED_G_ATOL, STORED_RTOL
 from sampling import face_or_inside
 

@@ -5,12 +5,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import qcar_gym
-from qcar_gym.metrics import METRICS, crest_factor, force_frequency_response, response_metrics, trapezoid
-from qcar_gym.model import as_designs, state_space
-from qcar_gym.params import Params, make_params
-from qcar_gym.roads import BumpRoad, ISO8608Road, StepRoad, make_road
-from qcar_gym.simulate import simulate
-from qcar_gym.step_metrics import step_metrics
+from qcar_gym.metrics.definitions import METRICS, crest_factor, force_frequency_response, response_metrics, trapezoid
+from qcar_gym.model.state_space import as_designs, state_space
+from qcar_gym.model.params import Params, make_params
+from qcar_gym.model.roads import BumpRoad, ISO8608Road, StepRoad, make_road
+from qcar_gym.model.simulate import simulate
+from qcar_gym.metrics.step import step_metrics
 
 
 def random_designs(params: Params, n: int, seed: int) -> np.ndarray:
@@ -103,7 +103,7 @@ def test_closed_form_matches_sampled_response(paper):
                                   ISO8608Road(road_class="E", speed=25.0, seed=11), StepRoad()])
 def test_modal_road_metrics_match_sampled_response(paper, road):
     """The modal recursion (non-step roads) against the 8x8 discretisation: two exact methods."""
-    from qcar_gym.road_metrics import road_metrics
+    from qcar_gym.metrics.road import road_metrics
 
     p = paper.replace(T=2.0)
     X = random_designs(p, 11, seed=12)  # crosses a chunk boundary
@@ -282,17 +282,17 @@ def test_bad_roads_and_objectives():
 
 def test_ill_conditioned_fallback_gives_the_same_metrics(paper, monkeypatch):
     """Designs above the eigenvalue-condition limit take the sampled-response path; force it for all."""
-    import qcar_gym.road_metrics as road_metrics_module
-    import qcar_gym.step_metrics as step_metrics_module
+    import qcar_gym.metrics.road as road_metrics_module
+    import qcar_gym.metrics.step as step_metrics_module
 
     X = random_designs(paper, 6, seed=13)
     p_short = paper.replace(T=1.0)
     z_r = BumpRoad().profile(p_short.t, p_short.h)
     fast_step = step_metrics(paper, X)
     fast_road = road_metrics_module.road_metrics(p_short, X, z_r)
-    import qcar_gym.modes
+    import qcar_gym.model.modes
 
-    monkeypatch.setattr(qcar_gym.modes, "COND_LIMIT", 0.0)
+    monkeypatch.setattr(qcar_gym.model.modes, "COND_LIMIT", 0.0)
     simulated = []
 
     def counting_simulate(params, designs, road):

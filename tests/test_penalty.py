@@ -1,4 +1,4 @@
-"""The one exact-penalty rule (qcar_gym.penalty): its bound is exact on its grid for the ride and the robust
+"""The one exact-penalty rule (qcar_gym.problems.penalty): its bound is exact on its grid for the ride and the robust
 problem, the default weight keeps every infeasible design of a denser sample above the constrained optimum,
 the pooled rule over conditions, and the dataset card storing it (old cards still read)."""
 
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym import penalty
-from qcar_gym.dataset import dataset_penalty, read_dataset
-from qcar_gym.robust import MassDistribution
+from qcar_gym.problems import penalty
+from qcar_gym.problems.datasets import dataset_penalty, read_dataset
+from qcar_gym.problems.robust.problem import MassDistribution
 from sampling import face_or_inside
 
 CHEAP = MassDistribution(nodes=2, worst_points=2)  # 4 masses per design (as in test_robust_env)

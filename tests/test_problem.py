@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.metrics import MIXED_TERMS
+from qcar_gym.metrics.definitions import MIXED_TERMS
 from sampling import face_or_inside
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.reference import reference_minima, reference_minimum
+from qcar_gym.references.solver import reference_minima, reference_minimum
 
 BOX = np.array([[0.0, 10.0], [-5.0, 5.0], [1.0, 3.0]])
 

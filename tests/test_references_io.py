@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import qcar_gym
-import qcar_gym.problem as problem_module
-from qcar_gym.problem import export_references, import_references
+import qcar_gym.problems.paper.problem as problem_module
+from qcar_gym.problems.paper.problem import export_references, import_references
 from tolerances import STORED_G_ATOL, STORED_RTOL
 
 

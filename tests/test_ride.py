@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.iso2631 import wk_response
-from qcar_gym.model import IP, IS, IT, IU, state_space
-from qcar_gym.params import make_params
-from qcar_gym.reference import FEASIBILITY_MARGIN
-from qcar_gym.roads import ISO8608_GD0
-from qcar_gym.simulate import simulate
-from qcar_gym.stationary import lyapunov_metrics, road_velocity_density, stationary_metrics
+from qcar_gym.metrics.iso2631 import wk_response
+from qcar_gym.model.state_space import IP, IS, IT, IU, state_space
+from qcar_gym.model.params import make_params
+from qcar_gym.references.solver import FEASIBILITY_MARGIN
+from qcar_gym.model.roads import ISO8608_GD0
+from qcar_gym.model.simulate import simulate
+from qcar_gym.metrics.stationary import lyapunov_metrics, road_velocity_density, stationary_metrics
 from sampling import face_or_inside
 
 METRICS = ("AW_seat", "AW_head", "HA_rms", "SMA_rms", "SD_rms", "TD_rms", "DTL")
@@ -131,7 +131,7 @@ def test_comfort_labels_of_designs(prob):
     labels = prob.comfort(np.array([prob.classic["lower"], prob.classic["upper"]]))
     aw = prob.evaluate(np.array([prob.classic["lower"], prob.classic["upper"]]))["AW_seat"]
     for a, lab in zip(aw, labels):
-        assert lab == qcar_gym.iso2631.comfort_labels(a) and lab
+        assert lab == qcar_gym.metrics.iso2631.comfort_labels(a) and lab
 
 
 # The exact stationary response: three independent checks ----------------------------------------
@@ -197,7 +197,7 @@ def _sampled_check(T, dt, blocks, seed, max_rel_err):
     X = np.array([prob.classic["lower"], prob.classic["upper"]])
     exact = prob.evaluate(X)
     z_r = _brownian_road(prob.scenario.q, dt, prob.params.t.size, seed)
-    from qcar_gym.weighted import weighted_response
+    from qcar_gym.metrics.weighted import weighted_response
 
     wr = weighted_response(prob.params, X, z_r)
     r = wr.response
@@ -319,10 +319,10 @@ def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
     a second road and speed at the same mass evaluates no grid design again, and what it serves equals the same
     designs evaluated outside the grid (another batch, so no kept values) to 1e-12; the caller cannot write
     into what is kept."""
-    import qcar_gym.modes as modes_module
-    import qcar_gym.stationary as st
-    from qcar_gym.penalty import penalty_designs
-    from qcar_gym.ride import CACHED_GRIDS, clear_grid_cache
+    import qcar_gym.model.modes as modes_module
+    import qcar_gym.metrics.stationary as st
+    from qcar_gym.problems.penalty import penalty_designs
+    from qcar_gym.problems.ride.problem import CACHED_GRIDS, clear_grid_cache
 
     assert CACHED_GRIDS == (9, 7)
     clear_grid_cache()
@@ -363,7 +363,7 @@ def test_no_feasible_design_raises():
 def test_ill_conditioned_fallback_gives_the_same_numbers(prob, monkeypatch):
     """Designs past the eigenvector condition limit go to solve_continuous_lyapunov: forcing every design there
     (limit 0) changes nothing beyond 1e-6, and only the flagged rows are recomputed."""
-    import qcar_gym.stationary as st
+    import qcar_gym.metrics.stationary as st
 
     X = _random_designs(prob.bounds, 6, 9)
     q = prob.scenario.q

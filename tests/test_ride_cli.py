@@ -23,7 +23,7 @@ def test_evaluate_ride_json_matches_the_problem(capsys):
     g = prob.constraints(x)
     assert out["constraints"] == pytest.approx({k: float(v[0]) for k, v in g.items()}, rel=1e-12)
     assert out["feasible"] == all(float(v[0]) <= 0 for v in g.values())
-    assert out["comfort"] == list(qcar_gym.iso2631.comfort_labels(out["metrics"]["AW_seat"]))
+    assert out["comfort"] == list(qcar_gym.metrics.iso2631.comfort_labels(out["metrics"]["AW_seat"]))
     assert out["scenario"] == {"road_class": "D", "speed": 20.0, "s_max": 0.05}
 
 

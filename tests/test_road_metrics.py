@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from qcar_gym.metrics import METRICS, response_metrics
-from qcar_gym.params import make_params
-from qcar_gym.road_metrics import road_metrics
-from qcar_gym.roads import BumpRoad, ISO8608Road
-from qcar_gym.simulate import simulate
+from qcar_gym.metrics.definitions import METRICS, response_metrics
+from qcar_gym.model.params import make_params
+from qcar_gym.metrics.road import road_metrics
+from qcar_gym.model.roads import BumpRoad, ISO8608Road
+from qcar_gym.model.simulate import simulate
 
 
 def _designs(p, n, seed):

@@ -7,8 +7,8 @@ from scipy.integrate import simpson
 from scipy.stats import norm
 
 import qcar_gym
-from qcar_gym.robust import HERMITE_RTOL, QUADRATURE_RTOL, WORST_RTOL, MassDistribution
-from qcar_gym.stationary import stationary_metrics
+from qcar_gym.problems.robust.problem import HERMITE_RTOL, QUADRATURE_RTOL, WORST_RTOL, MassDistribution
+from qcar_gym.metrics.stationary import stationary_metrics
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import qcar_gym
 from experiments import config as cfg
 from experiments import runner
 from qcar_gym.cli import main as qcar_main
-from qcar_gym.robust import MassDistribution
+from qcar_gym.problems.robust.problem import MassDistribution
 
 # 4 masses per design (2 quadrature nodes for the mean, the 2-mass worst-case grid of the constraints): the problem
 # of tests/test_robust_env.py (its CHEAP distribution, road C, AW_seat mean), so the reference solve, the main cost

@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import qcar_gym
 from qcar_gym.envs.spaces import action_to_design
-from qcar_gym.robust import MassDistribution
+from qcar_gym.problems.robust.problem import MassDistribution
 
 ID = "qcar_gym/SeatSuspension-v0"
 # 2 Gauss-Legendre nodes and a 2-mass worst-case grid: 4 masses per design, so the reference solve (which the

@@ -21,7 +21,7 @@ import pytest
 
 from experiments import config as cfg
 from experiments import runner
-from qcar_gym import exitcodes
+from qcar_gym.utils import exitcodes
 from qcar_gym.cli import main as qcar_main
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@ from typing import Callable
 
 import numpy as np
 
-from qcar_gym.pareto import nondominated_mask
+from qcar_gym.references.pareto import nondominated_mask
 
 from ..budget import BudgetExhausted, OutsideBoxError
 

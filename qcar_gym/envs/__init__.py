@@ -17,11 +17,11 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from .seat_suspension import SeatSuspensionEnv
-from .seat_suspension_context import SeatSuspensionContextEnv
-from .seat_suspension_context_vector import SeatSuspensionContextVectorEnv
-from .seat_suspension_vector import SeatSuspensionVectorEnv
-from .spaces import action_to_design, design_to_action
+from qcar_gym.envs.seat_suspension import SeatSuspensionEnv
+from qcar_gym.envs.seat_suspension_context import SeatSuspensionContextEnv
+from qcar_gym.envs.seat_suspension_context_vector import SeatSuspensionContextVectorEnv
+from qcar_gym.envs.seat_suspension_vector import SeatSuspensionVectorEnv
+from qcar_gym.envs.spaces import action_to_design, design_to_action
 
 #: Ids registered by this package.
 ENV_IDS: tuple[str, ...] = ("qcar_gym/SeatSuspension-v0", "qcar_gym/SeatSuspensionContext-v0",

@@ -34,9 +34,9 @@ import math
 import numpy as np
 from gymnasium import spaces
 
-from ..params import make_params
-from ..problem import Problem
-from ..roads import ISO8608_GD0, BumpRoad, ISO8608Road, StepRoad
+from qcar_gym.model.params import make_params
+from qcar_gym.problems.paper.problem import Problem
+from qcar_gym.model.roads import ISO8608_GD0, BumpRoad, ISO8608Road, StepRoad
 
 #: Names of the observation entries, in order.
 CONTEXT_FIELDS: tuple[str, ...] = (

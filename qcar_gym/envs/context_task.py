@@ -22,11 +22,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..conditions import ConditionSpace, condition_space, reference_for
-from ..dataset import dataset_penalty, shipped_dataset
-from ..problems import make_problem
-from .design_task import Outcome, info_row
-from .spaces import action_to_design
+from qcar_gym.problems.conditions import ConditionSpace, condition_space, reference_for
+from qcar_gym.problems.datasets import dataset_penalty, shipped_dataset
+from qcar_gym.problems.registry import make_problem
+from qcar_gym.envs.design_task import Outcome, info_row
+from qcar_gym.envs.spaces import action_to_design
 
 class ContextTask:
     """Configuration and batched evaluation of the contextual design episode.
@@ -39,7 +39,7 @@ class ContextTask:
         The objective (default: the problem's default, ``"AW_seat"`` / ``"mixed"``).
     condition_distribution : ConditionSpace or callable, optional
         Where episodes draw their condition from ``np_random``: ``None`` -- uniform over the problem's ranges;
-        a :class:`~qcar_gym.conditions.ConditionSpace` of the same problem inside those ranges (e.g.
+        a :class:`~qcar_gym.problems.conditions.ConditionSpace` of the same problem inside those ranges (e.g.
         ``qcar_gym.condition_space("ride").restrict(road_class=("A", "B", "C"))``) -- uniform over it; or a
         callable ``rng -> {name: scalar}`` (checked against the ranges every draw).
     regret_info : bool
@@ -65,7 +65,7 @@ class ContextTask:
         self.base = make_problem(problem, **self.problem_kwargs)
         key = self.base.objective_names[0] if objective is None else objective
         if problem == "paper":
-            from ..problem import objective_key
+            from qcar_gym.problems.paper.problem import objective_key
 
             key = objective_key(key)
         elif key not in self.base.objective_names:
@@ -188,8 +188,8 @@ class ContextTask:
 
     def default_penalty(self) -> float:
         """Default penalty on a constrained problem: the project's one exact-penalty rule
-        (:mod:`qcar_gym.penalty`: ``P = 10 max(r, s)`` over a 7^4 grid of the box) pooled over every condition of
-        the shipped dataset (:func:`qcar_gym.dataset.dataset_penalty`): ``r`` the largest ``(f*(c) - f(x, c)) /
+        (:mod:`qcar_gym.problems.penalty`: ``P = 10 max(r, s)`` over a 7^4 grid of the box) pooled over every condition of
+        the shipped dataset (:func:`qcar_gym.problems.datasets.dataset_penalty`): ``r`` the largest ``(f*(c) - f(x, c)) /
         v(x, c)`` over the infeasible grid designs at its feasible conditions, ``s`` the objective's range over
         all its grid designs and conditions divided by their largest violation. With a weight above ``r`` no
         infeasible grid design scores better than the constrained optimum at any grid condition; the factor

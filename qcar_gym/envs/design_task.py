@@ -2,7 +2,7 @@
 
 A :class:`DesignTask` holds an environment's configuration (objective, preset overrides, road) and knows how to
 
-* build the :class:`~qcar_gym.problem.Problem` of an episode (:meth:`DesignTask.problem_for`), drawing a fresh
+* build the :class:`~qcar_gym.problems.paper.problem.Problem` of an episode (:meth:`DesignTask.problem_for`), drawing a fresh
   ISO 8608 road seed from the env's generator when the road is random (:meth:`DesignTask.draw_road_seed`);
 * evaluate a batch of actions in ONE call of the problem (:meth:`DesignTask.outcome`), returning rewards and the
   info as columns (arrays over the batch); :func:`info_row` cuts one episode's info out of them.
@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..metrics import METRICS, MIXED_TERMS, mixed_objective
-from ..problem import Problem, make_problem, objective_key
-from .context import context_observation
-from .spaces import action_to_design
+from qcar_gym.metrics.definitions import METRICS, MIXED_TERMS, mixed_objective
+from qcar_gym.problems.paper.problem import Problem, make_problem, objective_key
+from qcar_gym.envs.context import context_observation
+from qcar_gym.envs.spaces import action_to_design
 
 #: Metrics reported in every step info (in this order), besides ``J_mixed``.
 INFO_METRICS: tuple[str, ...] = METRICS
@@ -56,9 +56,9 @@ class DesignTask:
         ``"AW_seat_mean"`` / ``"AW_seat_worst"``; default the robust problem's own, ``AW_seat`` with the
         statistic); on both, reward = -(objective + penalty * total violation).
     problem : str
-        ``"paper"`` (default), ``"ride"`` (the constrained random-road problem, :mod:`qcar_gym.ride`) or
+        ``"paper"`` (default), ``"ride"`` (the constrained random-road problem, :mod:`qcar_gym.problems.ride.problem`) or
         ``"robust"`` (a base problem's metrics over a driver-mass distribution, constraints for every driver,
-        :mod:`qcar_gym.robust`). The arguments below marked *paper* apply to the paper problem only, those marked
+        :mod:`qcar_gym.problems.robust.problem`). The arguments below marked *paper* apply to the paper problem only, those marked
         *constrained* to the ride and robust problems only; giving one to another problem raises ``ValueError``
         (on the robust problem ``road``, ``road_kwargs`` and ``preset`` are passed to its base problem, which
         takes them only when it is ``base="paper"``).
@@ -77,8 +77,8 @@ class DesignTask:
         *paper*: parameter preset of :func:`qcar_gym.make_problem` (``"paper"``).
     penalty : float, optional
         *constrained*: weight of the total constraint violation ``sum_j max(g_j, 0)`` in the reward; default the
-        problem's ``default_penalty(objective)`` (:meth:`qcar_gym.ride.RideProblem.default_penalty`,
-        :meth:`qcar_gym.robust.RobustProblem.default_penalty`: both the one rule of :mod:`qcar_gym.penalty`).
+        problem's ``default_penalty(objective)`` (:meth:`qcar_gym.problems.ride.problem.RideProblem.default_penalty`,
+        :meth:`qcar_gym.problems.robust.problem.RobustProblem.default_penalty`: both the one rule of :mod:`qcar_gym.problems.penalty`).
         Must be finite and >= 0. A robust problem without constraints (``base="paper"``) has weight 0 and takes
         no ``penalty``.
     **overrides

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..params import DESIGN_NAMES, DESIGN_UNITS
+from qcar_gym.model.params import DESIGN_NAMES, DESIGN_UNITS
 
 #: Frame size [pixels] (width, height) of :func:`design_frame`.
 FRAME_SIZE: tuple[int, int] = (480, 320)

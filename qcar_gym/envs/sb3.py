@@ -1,7 +1,7 @@
 """stable-baselines3 adapter: N one-step design episodes per ``step``, evaluated in ONE batched objective call.
 
 Needs the ``rl`` extra (``pip install "qcar-gym[rl]"``); importing this module without stable-baselines3
-raises :class:`~qcar_gym.extras.MissingExtraError` saying so.
+raises :class:`~qcar_gym.utils.extras.MissingExtraError` saying so.
 
 SB3 algorithms take its own :class:`~stable_baselines3.common.vec_env.VecEnv`, not Gymnasium vector envs.
 :class:`DesignVecEnv` is such a ``VecEnv`` over any batched objective ``f(X) -> (n,)`` on a box, with the
@@ -27,16 +27,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..extras import require
+from qcar_gym.utils.extras import require
 
 _vec_env = require("stable_baselines3.common.vec_env", "qcar_gym.envs.sb3 (the stable-baselines3 adapter)")
 VecEnv = _vec_env.VecEnv
 VecEnvIndices = _vec_env.base_vec_env.VecEnvIndices
 
-from ..problem import Problem, objective_key  # noqa: E402
-from .context import context_observation  # noqa: E402
-from .spaces import action_space, action_to_design, check_bounds  # noqa: E402
-from .vector_autoreset import check_num_envs  # noqa: E402
+from qcar_gym.problems.paper.problem import Problem, objective_key  # noqa: E402
+from qcar_gym.envs.context import context_observation  # noqa: E402
+from qcar_gym.envs.spaces import action_space, action_to_design, check_bounds  # noqa: E402
+from qcar_gym.envs.vector_autoreset import check_num_envs  # noqa: E402
 
 
 class SharedEvaluatorVecEnv(VecEnv):
@@ -122,7 +122,7 @@ class DesignVecEnv(SharedEvaluatorVecEnv):
     @classmethod
     def from_problem(cls, prob: Problem, objective: str = "mixed", num_envs: int = 1, *,
                      seed: int | None = None) -> DesignVecEnv:
-        """Adapter for a :class:`~qcar_gym.problem.Problem`: ``f = prob.objective(objective)``, its box and
+        """Adapter for a :class:`~qcar_gym.problems.paper.problem.Problem`: ``f = prob.objective(objective)``, its box and
         its normalised context (:func:`~qcar_gym.envs.context.context_observation`) as observation."""
         return cls(prob.objective(objective_key(objective)), prob.bounds, num_envs,
                    observation=context_observation(prob), seed=seed)
@@ -162,7 +162,7 @@ def make_sb3_vec_env(env_id: str = "qcar_gym/SeatSuspension-v0", num_envs: int =
     Raises ``ValueError`` for an env that is not a qcar-gym design env, or that draws a random road per episode
     (pass ``road_kwargs={"seed": s}`` to fix an ISO 8608 road).
     """
-    from .seat_suspension import SeatSuspensionEnv
+    from qcar_gym.envs.seat_suspension import SeatSuspensionEnv
 
     env = gym.make(env_id, **env_kwargs)
     base = env.unwrapped

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from .context_task import ContextTask, context_info_row
-from .sb3 import SharedEvaluatorVecEnv
-from .spaces import action_space
-from .vector_autoreset import check_num_envs
+from qcar_gym.envs.context_task import ContextTask, context_info_row
+from qcar_gym.envs.sb3 import SharedEvaluatorVecEnv
+from qcar_gym.envs.spaces import action_space
+from qcar_gym.envs.vector_autoreset import check_num_envs
 
 
 class ContextDesignVecEnv(SharedEvaluatorVecEnv):

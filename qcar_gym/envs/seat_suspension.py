@@ -8,9 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from .context import context_space
-from .design_task import DesignTask, info_row
-from .spaces import action_space
+from qcar_gym.envs.context import context_space
+from qcar_gym.envs.design_task import DesignTask, info_row
+from qcar_gym.envs.spaces import action_space
 
 
 class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -41,24 +41,24 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
     of the episode's problem, or one of ``"HA"``, ``"CF"``, ``"SD"``, ``"TD"``, ``"SMA"``. The best reward of the
     paper scenario is ``-0.3213698026`` at ``x = (2500, 145.868, 8000, 1470)``.
 
-    With ``problem="ride"`` (the constrained random-road problem, :mod:`qcar_gym.ride`) the reward is
+    With ``problem="ride"`` (the constrained random-road problem, :mod:`qcar_gym.problems.ride.problem`) the reward is
     ``-(f(x) + penalty * v(x))``: ``f`` one stationary metric (``objective="AW_seat"`` by default, or ``"AW_head"``,
     ``"HA_rms"``, ``"SMA_rms"``, ``"SD_rms"``, ``"TD_rms"``, ``"DTL"``) and ``v = max(rattle, 0) +
     max(road_holding, 0)`` the total constraint violation. The default ``penalty`` is
-    :meth:`~qcar_gym.ride.RideProblem.default_penalty`, the project's one exact-penalty rule
-    (:mod:`qcar_gym.penalty`): ``P = 10 max(r, s)`` over a ``7^4`` grid of the box, ``r`` the largest ``(f* - f(x))
+    :meth:`~qcar_gym.problems.ride.problem.RideProblem.default_penalty`, the project's one exact-penalty rule
+    (:mod:`qcar_gym.problems.penalty`): ``P = 10 max(r, s)`` over a ``7^4`` grid of the box, ``r`` the largest ``(f* - f(x))
     / v(x)`` over its infeasible designs (``f*`` the best feasible value) and ``s = (max f - min f) / max v``, so
     that no infeasible design scores better than the constrained optimum (an exact penalty: the best reward is
     ``-f*``; a linear penalty cannot make EVERY infeasible design worse than every feasible one, the violation
     tends to 0 at the boundary). 389.7 (m/s^2 per unit violation) for ``AW_seat`` in the default scenario, where
     the best reward is ``-0.2801717``.
 
-    With ``problem="robust"`` (one seat for a driver-mass distribution, :mod:`qcar_gym.robust`) the reward is
+    With ``problem="robust"`` (one seat for a driver-mass distribution, :mod:`qcar_gym.problems.robust.problem`) the reward is
     ``-(f(x) + penalty * v(x))`` the same way: ``f`` a robust objective -- the mean (Gauss quadrature) or the
     worst case over the masses of a base metric (default the robust problem's own: ``AW_seat`` with
     ``statistic="mean"``, i.e. ``AW_seat_mean``; name ``"AW_seat_worst"`` or pass ``statistic="worst"`` for the
     other) -- and ``v`` the total violation of the constraints required for EVERY driver (each the max over the
-    masses). The default ``penalty`` is :meth:`~qcar_gym.robust.RobustProblem.default_penalty`, the same rule on
+    masses). The default ``penalty`` is :meth:`~qcar_gym.problems.robust.problem.RobustProblem.default_penalty`, the same rule on
     the robust objective (294.6 for ``AW_seat_mean`` in the default robust problem, where the best reward is
     ``-0.2544049``; it costs the robust reference solve, about 11 s CPU at construction -- pass ``penalty=`` to
     skip it).
@@ -102,7 +102,7 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
       stationary: there is no road seed, and its observation is that of an ISO 8608 road of its class and speed.
     * ``problem="robust"`` takes the keywords of ``qcar_gym.make_problem("robust", ...)``: ``base`` (``"ride"``
       or ``"paper"``), ``statistic``, ``distribution`` (``"uniform"``, ``"normal"`` or a
-      :class:`~qcar_gym.robust.MassDistribution`) and the base problem's keywords (``road_class=``, ``speed=``,
+      :class:`~qcar_gym.problems.robust.problem.MassDistribution`) and the base problem's keywords (``road_class=``, ``speed=``,
       ``s_max=``, Params overrides except ``m``; ``road=``/``road_kwargs=``/``preset=`` for ``base="paper"``),
       and ``penalty``; ``mixed_info`` or a keyword its base does not take raises ``ValueError``. With
       ``base="paper"`` it has no constraints: ``v = 0``, and ``penalty`` is refused. ``render()`` draws the base
@@ -159,7 +159,7 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def problem(self):
-        """The :class:`~qcar_gym.problem.Problem` of the current (or last) episode; ``None`` before the first
+        """The :class:`~qcar_gym.problems.paper.problem.Problem` of the current (or last) episode; ``None`` before the first
         reset on a random road."""
         return self._problem
 
@@ -184,7 +184,7 @@ class SeatSuspensionEnv(gym.Env[np.ndarray, np.ndarray]):
         frame of the same size saying so. Always ``None`` with ``render_mode=None``."""
         if self.render_mode is None:
             return None
-        from .render import design_frame, empty_frame
+        from qcar_gym.envs.render import design_frame, empty_frame
 
         if self._last is None:
             return empty_frame()

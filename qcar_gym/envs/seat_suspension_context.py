@@ -8,8 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from .context_task import ContextTask, context_info_row
-from .spaces import action_space
+from qcar_gym.envs.context_task import ContextTask, context_info_row
+from qcar_gym.envs.spaces import action_space
 
 
 class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -24,7 +24,7 @@ class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
     (:func:`qcar_gym.envs.spaces.action_to_design`).
 
     ## Observation Space
-    ``Box(0, 1, (k,), float32)``: the normalised condition (:meth:`qcar_gym.conditions.ConditionSpace.normalise`):
+    ``Box(0, 1, (k,), float32)``: the normalised condition (:meth:`qcar_gym.problems.conditions.ConditionSpace.normalise`):
     ``(m - 50) / 60`` for the paper problem; ``((m - 50) / 60, (speed - 10) / 25, class index / 4)`` (A = 0 ...
     E = 1) for the ride problem.
 
@@ -33,7 +33,7 @@ class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
     the ideal point OF THAT CONDITION), ``-(f(x) + penalty * v(x))`` on the ride problem with ``v`` the total
     constraint violation (rattle [m] + road holding [1]) and ``penalty`` the ride default unless given
     (:meth:`~qcar_gym.envs.context_task.ContextTask.default_penalty`: the project's one exact-penalty rule,
-    :mod:`qcar_gym.penalty`, pooled over the shipped dataset's conditions -- 436.3 for ``AW_seat``; computed from
+    :mod:`qcar_gym.problems.penalty`, pooled over the shipped dataset's conditions -- 436.3 for ``AW_seat``; computed from
     the dataset's rows on first use, about 7 s CPU, when its card predates the rule).
 
     ## Starting State

@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from .context_task import ContextTask
-from .spaces import action_space
-from .vector_autoreset import BatchedOneStepVectorEnv, check_num_envs, parse_autoreset_mode, scatter_info
+from qcar_gym.envs.context_task import ContextTask
+from qcar_gym.envs.spaces import action_space
+from qcar_gym.envs.vector_autoreset import BatchedOneStepVectorEnv, check_num_envs, parse_autoreset_mode, scatter_info
 
 
 class SeatSuspensionContextVectorEnv(BatchedOneStepVectorEnv):

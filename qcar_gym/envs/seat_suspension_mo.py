@@ -8,10 +8,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.error import ResetNeeded
 
-from ..metrics import METRICS, MIXED_TERMS
-from .context import context_space
-from .design_task import DesignTask
-from .spaces import action_space, action_to_design
+from qcar_gym.metrics.definitions import METRICS, MIXED_TERMS
+from qcar_gym.envs.context import context_space
+from qcar_gym.envs.design_task import DesignTask
+from qcar_gym.envs.spaces import action_space, action_to_design
 
 
 class SeatSuspensionMOEnv(gym.Env[np.ndarray, np.ndarray]):

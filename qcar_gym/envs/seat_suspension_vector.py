@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from .context import context_space
-from .design_task import DesignTask
-from .spaces import action_space
-from .vector_autoreset import BatchedOneStepVectorEnv, check_num_envs, parse_autoreset_mode, scatter_info
+from qcar_gym.envs.context import context_space
+from qcar_gym.envs.design_task import DesignTask
+from qcar_gym.envs.spaces import action_space
+from qcar_gym.envs.vector_autoreset import BatchedOneStepVectorEnv, check_num_envs, parse_autoreset_mode, scatter_info
 
 
 class SeatSuspensionVectorEnv(BatchedOneStepVectorEnv):

@@ -25,8 +25,8 @@ import math
 
 import numpy as np
 
-from .model import first_order_matrix, mass_stiffness_damping
-from .params import Params
+from qcar_gym.model.state_space import first_order_matrix, mass_stiffness_damping
+from qcar_gym.model.params import Params
 
 #: Fewest samples per period of the fastest mode and of the road's shortest feature.
 SAMPLES_PER_PERIOD: int = 10

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import IT, state_space
-from .params import Params
-from .simulate import Response
+from qcar_gym.model.state_space import IT, state_space
+from qcar_gym.model.params import Params
+from qcar_gym.model.simulate import Response
 
 #: Metric names every evaluation returns (besides ``J_mixed``).
 METRICS: tuple[str, ...] = ("HA", "CF", "SD", "TD", "SMA", "VDV")

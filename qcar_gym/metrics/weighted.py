@@ -3,7 +3,7 @@
 The Wk filter's 8 continuous states are appended to the model twice (one filter driven by the seat-surface
 acceleration ``z_p''``, one by the head acceleration ``z_t''``: neither has a direct road term), and the
 augmented 24-state system is discretised exactly for a road linear between samples (first-order hold, as
-:func:`qcar_gym.simulate.simulate`): the weighted signals are the analog filter's output at the samples, not an
+:func:`qcar_gym.model.simulate.simulate`): the weighted signals are the analog filter's output at the samples, not an
 IIR approximation. The model part of the recursion is the sampled response itself, so one pass gives both.
 """
 
@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .iso2631 import foh_matrices, vibration_metrics, wk_state_space
-from .model import IP, IT, N_STATE, state_space
-from .params import Params
-from .simulate import Response, foh_states
+from qcar_gym.metrics.iso2631 import foh_matrices, vibration_metrics, wk_state_space
+from qcar_gym.model.state_space import IP, IT, N_STATE, state_space
+from qcar_gym.model.params import Params
+from qcar_gym.model.simulate import Response, foh_states
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ class WeightedResponse:
     Attributes
     ----------
     response : Response
-        The model's sampled response (identical to :func:`qcar_gym.simulate.simulate`'s).
+        The model's sampled response (identical to :func:`qcar_gym.model.simulate.simulate`'s).
     aw_seat, aw_head : ndarray (n, n_samples)
         Wk-weighted seat-surface (``z_p''``) and head (``z_t''``) accelerations [m/s^2].
     dt : float
@@ -49,7 +49,7 @@ class WeightedResponse:
 
     def metrics(self) -> dict[str, np.ndarray]:
         """ISO 2631-1 values over the record, each (n,): ``AW_seat, VDV_seat, MTVV_seat, AW_head, VDV_head,
-        MTVV_head`` (AW, MTVV in m/s^2, VDV in m/s^1.75; :func:`qcar_gym.iso2631.vibration_metrics`). MTVV needs
+        MTVV_head`` (AW, MTVV in m/s^2, VDV in m/s^1.75; :func:`qcar_gym.metrics.iso2631.vibration_metrics`). MTVV needs
         a record of at least 1 s."""
         out = {}
         for where, aw in (("seat", self.aw_seat), ("head", self.aw_head)):

@@ -10,12 +10,12 @@ i.e. ``s' = A s + B w`` with the model's own ``A`` and ``B = [-1, 0]``. At speed
 velocity is white with two-sided density ``q = 2 pi^2 G_d(n0) n0^2 v`` [m^2/s] (:func:`road_velocity_density`),
 so the state covariance solves ``A P + P A^T + q B B^T = 0``.
 
-That Lyapunov equation is solved in closed form in modal coordinates (:mod:`qcar_gym.modes`): with right
+That Lyapunov equation is solved in closed form in modal coordinates (:mod:`qcar_gym.model.modes`): with right
 eigenvectors ``x_i = [v_i, lam_i v_i]`` and the input's modal weights ``g_i = k_y v_i[u] / (lam_i den_i)``,
 ``E[eta eta^H]_ij = -q g_i conj(g_j) / (lam_i + conj(lam_j))``. Every output is ``rho . eta`` (``rho_i = v_i[s] -
 v_i[u]`` for the suspension deflection, ``v_i[u]`` for the tyre's, ``lam_i^2 v_i[k]`` for the acceleration of
 coordinate ``k``: no feed-through, the road only pushes the unsprung mass). The Wk-weighted accelerations append
-the fixed filter in its own modal form (:data:`qcar_gym.iso2631.WK_MODAL`: ``xi' = p xi + beta a``) and solve
+the fixed filter in its own modal form (:data:`qcar_gym.metrics.iso2631.WK_MODAL`: ``xi' = p xi + beta a``) and solve
 the cross and filter blocks of the augmented Lyapunov equation the same way; every denominator is a sum of two
 stable eigenvalues (``p_k + conj(lam_i)``, ``p_k + conj(p_l)``), never a difference, so a plant mode close to a
 filter pole costs no accuracy. Designs whose eigenvectors are ill-conditioned (near-repeated modes,
@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .iso2631 import WK_MODAL, wk_state_space
-from .model import IP, IS, IT, IU, as_designs, first_order_matrix, mass_stiffness_damping
-from .modes import COND_LIMIT, modes
-from .params import Params
-from .roads import ISO8608_GD0
+from qcar_gym.metrics.iso2631 import WK_MODAL, wk_state_space
+from qcar_gym.model.state_space import IP, IS, IT, IU, as_designs, first_order_matrix, mass_stiffness_damping
+from qcar_gym.model.modes import COND_LIMIT, modes
+from qcar_gym.model.params import Params
+from qcar_gym.model.roads import ISO8608_GD0
 
 #: ISO 8608 reference spatial frequency [cycle/m].
 N0 = 0.1
@@ -228,8 +228,8 @@ def output_psd(params: Params, X, road_class: str, speed: float, f) -> dict[str,
     ``"aw_head"`` (Wk-weighted) and ``"sd"`` [m^2/Hz] (suspension deflection): ``|H(j 2 pi f)|^2 G(f)`` with
     ``G(f) = G_d(n0) n0^2 v / f^2`` and ``H`` from the road by a linear solve per frequency (for plots; the RMS
     values come from the closed form)."""
-    from .iso2631 import wk_response
-    from .model import state_space
+    from qcar_gym.metrics.iso2631 import wk_response
+    from qcar_gym.model.state_space import state_space
 
     X = as_designs(X, params)
     f = np.asarray(f, dtype=float)

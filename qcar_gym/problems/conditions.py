@@ -21,7 +21,7 @@ ride      ``road_class`` ISO 8608 class    ``A, B, C, D, E``
 (3, 3)
 
 Per-row conditions go through the batched evaluators (``prob.evaluate(X, conditions={"m": (n,), ...})``): a driver
-mass per row enters the mass vector of the model (``(n, 4)``, :func:`qcar_gym.model.mass_vector`), and on the
+mass per row enters the mass vector of the model (``(n, 4)``, :func:`qcar_gym.model.state_space.mass_vector`), and on the
 ride problem road class and speed only scale the road-velocity density ``q`` (one per row). So a batch of mixed
 conditions costs what a batch of one condition costs.
 
@@ -295,7 +295,7 @@ def reference_for(name: str, conditions: dict[str, Any], objective: str | None =
     problem fingerprint in this process, like ``prob.reference``. Raises ``ValueError`` where the ride problem
     has no feasible design at that condition.
     """
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     space = condition_space(name)
     c = space.check(conditions, 1)
@@ -321,14 +321,14 @@ _SHIPPED_RESULTS: dict[tuple[str, str], Any] = {}
 def _shipped_reference(prob, objective: str):
     """The shipped dataset's row of this exact problem (same fingerprint: parameters, condition, solver version)
     and objective as a ``ReferenceResult``, or ``None``; raises ``ValueError`` for a row with no feasible design."""
-    from .dataset import shipped_dataset
-    from .reference import ReferenceResult
+    from qcar_gym.problems.datasets import shipped_dataset
+    from qcar_gym.references.solver import ReferenceResult
 
     data = shipped_dataset(prob.problem_name)
     if data is None:
         return None
     if prob.problem_name == "paper":
-        from .problem import objective_key
+        from qcar_gym.problems.paper.problem import objective_key
 
         objective = objective_key(objective)
     if data.card["objective"] != objective:

@@ -9,12 +9,12 @@ import pathlib
 
 import numpy as np
 
-from .fileio import atomic_savefig, atomic_write_text
-from .metrics import METRIC_UNITS, METRICS, force_frequency_response, to_db
-from .params import DESIGN_NAMES, DESIGN_UNITS
-from .problem import Problem, make_problem
+from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
+from qcar_gym.metrics.definitions import METRIC_UNITS, METRICS, force_frequency_response, to_db
+from qcar_gym.model.params import DESIGN_NAMES, DESIGN_UNITS
+from qcar_gym.problems.paper.problem import Problem, make_problem
 
-_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 #: Table 1's rows: label -> objective whose reference optimum fills it (None: a classic design).
 TABLE1_ROWS: tuple[tuple[str, str | None], ...] = (

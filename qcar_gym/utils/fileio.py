@@ -9,6 +9,11 @@ import pathlib
 from importlib import resources
 
 
+def package_data_path(*parts: str) -> pathlib.Path:
+    """Path of a file shipped in the package's data folder, ``qcar_gym/data/<parts...>`` (it may not exist)."""
+    return pathlib.Path(str(resources.files("qcar_gym").joinpath("data", *parts)))
+
+
 def read_package_json(name: str) -> dict:
     """The JSON file ``qcar_gym/data/<name>`` shipped with the package; ``{}`` when it is absent."""
     try:

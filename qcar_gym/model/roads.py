@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import positive_finite as _positive
+from qcar_gym.model.params import positive_finite as _positive
 
 # ISO 8608:2016 Table: geometric mean of G_d(n0) for each class [m^3], n0 = 0.1 cycles/m.
 ISO8608_GD0: dict[str, float] = {

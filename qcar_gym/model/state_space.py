@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .params import DESIGN_NAMES, Params
+from qcar_gym.model.params import DESIGN_NAMES, Params
 
 #: Index of each coordinate in the state vector.
 IT, IP, IS, IU = 0, 1, 2, 3
@@ -57,7 +57,7 @@ def as_designs(X, params: Params | None = None, *, check_box: bool = True) -> np
 
 def mass_vector(params: Params, m: np.ndarray | None = None) -> np.ndarray:
     """Masses ``(m_t, m_p, m_s, m_u)`` [kg]: ``(4,)`` from ``params``, or ``(n, 4)`` with the driver mass of each
-    row taken from ``m`` ``(n,)`` (thorax ``2 m / 7``, pelvis ``5 m / 7``, as :class:`~qcar_gym.params.Params`)."""
+    row taken from ``m`` ``(n,)`` (thorax ``2 m / 7``, pelvis ``5 m / 7``, as :class:`~qcar_gym.model.params.Params`)."""
     if m is None:
         return np.array([params.m_t, params.m_p, params.m_s, params.m_u])
     m = np.asarray(m, dtype=float)

@@ -5,10 +5,10 @@
 ('paper', 'ride', 'robust')
 >>> prob = qcar_gym.make_problem("ride", road_class="D", speed=15.0)
 
-Built in: ``"paper"`` (the paper's step-road problem, :func:`qcar_gym.problem.make_paper_problem`: keywords
+Built in: ``"paper"`` (the paper's step-road problem, :func:`qcar_gym.problems.paper.problem.make_paper_problem`: keywords
 ``road=, road_kwargs=, **Params overrides``) and ``"ride"`` (the constrained random-road problem,
-:func:`qcar_gym.ride.make_ride_problem`: ``road_class=, speed=, s_max=, **Params overrides``) and ``"robust"``
-(a base problem's metrics over a driver-mass distribution, :func:`qcar_gym.robust.make_robust_problem`:
+:func:`qcar_gym.problems.ride.problem.make_ride_problem`: ``road_class=, speed=, s_max=, **Params overrides``) and ``"robust"``
+(a base problem's metrics over a driver-mass distribution, :func:`qcar_gym.problems.robust.problem.make_robust_problem`:
 ``base=, objective=, statistic=, distribution=, **base keywords``).
 """
 
@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .problem import make_paper_problem
-from .ride import make_ride_problem
-from .robust import make_robust_problem
+from qcar_gym.problems.paper.problem import make_paper_problem
+from qcar_gym.problems.ride.problem import make_ride_problem
+from qcar_gym.problems.robust.problem import make_robust_problem
 
 _REGISTRY: dict[str, Callable] = {}
 

@@ -1,8 +1,8 @@
 """The default weight of the constraint violation in a penalised objective: ONE rule for every constrained use.
 
 The design envs reward a constrained problem with ``-(f + P v)``, ``v = sum_j max(g_j, 0)`` the total violation,
-and the amortised track scores designs the same way. Every default ``P`` -- :meth:`qcar_gym.ride.RideProblem.
-default_penalty`, :meth:`qcar_gym.robust.RobustProblem.default_penalty`, the contextual env's
+and the amortised track scores designs the same way. Every default ``P`` -- :meth:`qcar_gym.problems.ride.problem.RideProblem.
+default_penalty`, :meth:`qcar_gym.problems.robust.problem.RobustProblem.default_penalty`, the contextual env's
 (:meth:`qcar_gym.envs.context_task.ContextTask.default_penalty`) and the amortised track's -- is this rule::
 
     P = PENALTY_FACTOR * max(r, s)        (PENALTY_FACTOR = 10)
@@ -28,7 +28,7 @@ violations by that (measured on the shipped ride grid: 7 600 against a pooled 4.
 the per-condition ``r``. For one condition the rule is the same either way.
 
 Each condition's share of the rule is its :class:`PenaltyTerms` (``r``, ``f_min``, ``f_max``, ``v_max``); the
-dataset stores them per row (:mod:`qcar_gym.dataset`), so a weight over any set of its conditions is a pooling of
+dataset stores them per row (:mod:`qcar_gym.problems.datasets`), so a weight over any set of its conditions is a pooling of
 rows. Units of ``P``: objective per unit of total violation. The grid (7^4 = 2 401 designs) is the dataset's; it
 was 11^4 for the ride problem before this rule was shared: ``s`` differs by 0.2 % between the two grids
 (38.97 vs 39.04 for ``AW_seat`` in the default scenario, 39.02 on 15^4), and ``r`` is covered by the factor.
@@ -42,7 +42,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .reference import unit_grid, unit_to_box
+from qcar_gym.references.solver import unit_grid, unit_to_box
 
 #: Safety factor of the rule (designs between grid points).
 PENALTY_FACTOR: float = 10.0

@@ -22,7 +22,7 @@ sections in series (:func:`wk_state_space`), each with states scaled by its own 
 * :func:`comfort_labels` -- Annex C's (overlapping) comfort reactions of a weighted RMS acceleration.
 
 The exact weighting of the *model's* accelerations (filter states appended to the quarter-car model, road input
-first-order hold) is :func:`qcar_gym.weighted.weighted_response`.
+first-order hold) is :func:`qcar_gym.metrics.weighted.weighted_response`.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import positive_finite
-from .simulate import foh_recurrence
+from qcar_gym.model.params import positive_finite
+from qcar_gym.model.simulate import foh_recurrence
 
 # ISO 2631-1:1997 Table 3, weighting Wk: corner frequencies [Hz] and quality factors.
 F1, F2, F3, F4, F5, F6 = 0.4, 100.0, 12.5, 12.5, 2.37, 3.35
@@ -188,7 +188,7 @@ def wk_filter_sampled(a, dt: float) -> np.ndarray:
     Exact for the input that is linear between samples: the filter states are discretised with one matrix
     exponential (:func:`foh_matrices`), so the result is the analog filter's output at the samples, not a
     bilinear/IIR approximation. For the model's own accelerations use
-    :func:`qcar_gym.weighted.weighted_response` (filter appended to the model: exact for the road's
+    :func:`qcar_gym.metrics.weighted.weighted_response` (filter appended to the model: exact for the road's
     first-order hold instead of the acceleration's).
     """
     dt = positive_finite("dt [s]", dt)

@@ -6,7 +6,7 @@ design box subject to the rattle-space and road-holding constraints (``g <= 0`` 
 * ``rattle = 3 SD_rms - s_max``  (3-sigma suspension travel inside the working space ``s_max`` [m])
 * ``road_holding = DTL - 1/3``   (3-sigma dynamic tyre load below the static load: the tyre keeps contact)
 
-The metrics are exact stationary RMS values (:mod:`qcar_gym.stationary`).
+The metrics are exact stationary RMS values (:mod:`qcar_gym.metrics.stationary`).
 
 >>> import qcar_gym
 >>> prob = qcar_gym.make_problem("ride")
@@ -27,17 +27,17 @@ from typing import Callable
 
 import numpy as np
 
-from .iso2631 import comfort_labels
-from .model import as_designs
-from .params import DESIGN_NAMES, PARAM_FIELDS, Params, ParamsDesignBox, make_params
-from .problem import known_reference, remember_reference
-from .penalty import PENALTY_GRID, exact_penalty
-from .reference import (CONSTRAINED_SOLVER_GRID, CONSTRAINED_SOLVER_VERSION, ReferenceResult,
+from qcar_gym.metrics.iso2631 import comfort_labels
+from qcar_gym.model.state_space import as_designs
+from qcar_gym.model.params import DESIGN_NAMES, PARAM_FIELDS, Params, ParamsDesignBox, make_params
+from qcar_gym.problems.paper.problem import known_reference, remember_reference
+from qcar_gym.problems.penalty import PENALTY_GRID, exact_penalty
+from qcar_gym.references.solver import (CONSTRAINED_SOLVER_GRID, CONSTRAINED_SOLVER_VERSION, ReferenceResult,
                         constrained_metric_minimum, unit_grid, unit_to_box)
-from .roads import ISO8608_GD0, ISO8608Road
-from .stationary import (N0, STATIONARY_METRICS, UNITS, road_velocity_density, scaled_metrics, stationary_metrics,
+from qcar_gym.model.roads import ISO8608_GD0, ISO8608Road
+from qcar_gym.metrics.stationary import (N0, STATIONARY_METRICS, UNITS, road_velocity_density, scaled_metrics, stationary_metrics,
                          unit_variances)
-from .weighted import WeightedResponse, weighted_response
+from qcar_gym.metrics.weighted import WeightedResponse, weighted_response
 
 #: Constraint names of the ride problem (``<= 0`` feasible), in the column order of ``constraint_function``.
 RIDE_CONSTRAINTS: tuple[str, ...] = ("rattle", "road_holding")
@@ -127,7 +127,7 @@ class RideProblem(ParamsDesignBox):
     def with_conditions(self, **conditions) -> "RideProblem":
         """The same problem (working space, other parameters) at another condition, e.g.
         ``with_conditions(m=80.0, road_class="B")`` (checked against :func:`qcar_gym.condition_space` ``("ride")``)."""
-        from .conditions import condition_space
+        from qcar_gym.problems.conditions import condition_space
 
         c = condition_space(self.problem_name).check(conditions, 1)
         params = self.params.replace(m=float(c["m"][0])) if "m" in c else self.params
@@ -139,7 +139,7 @@ class RideProblem(ParamsDesignBox):
     def _all(self, X, conditions: dict | None = None) -> dict[str, np.ndarray]:
         """Metrics and constraint values of ``X`` in one pass; the last batch is kept, so ``f(X)`` then
         ``g(X)`` on the same designs (and conditions) costs one evaluation."""
-        from .conditions import per_row
+        from qcar_gym.problems.conditions import per_row
 
         X = as_designs(X, self.params)
         c = per_row(self, conditions, X.shape[0])
@@ -210,9 +210,9 @@ class RideProblem(ParamsDesignBox):
     def response(self, X, *, seed: int = 0) -> WeightedResponse:
         """Sampled response on one seeded ISO 8608 road of the scenario's class and speed (``params.t``, exact
         first-order-hold simulation) with the exact Wk-weighted seat and head accelerations
-        (:func:`qcar_gym.weighted.weighted_response`; ``.metrics()`` gives AW, VDV, MTVV). The record starts at
+        (:func:`qcar_gym.metrics.weighted.weighted_response`; ``.metrics()`` gives AW, VDV, MTVV). The record starts at
         rest and lasts ``params.T`` (override ``T=``, ``dt=`` when making the problem); the road is
-        :class:`~qcar_gym.roads.ISO8608Road` (a sum of cosines over 0.011-2.83 cycle/m), so its AW estimates the
+        :class:`~qcar_gym.model.roads.ISO8608Road` (a sum of cosines over 0.011-2.83 cycle/m), so its AW estimates the
         stationary ``AW_seat`` only up to that band limit, the start-up transient and the record's finite length."""
         X = as_designs(X, self.params)
         road = ISO8608Road(road_class=self.scenario.road_class, speed=self.scenario.speed, seed=seed)
@@ -220,16 +220,16 @@ class RideProblem(ParamsDesignBox):
 
     # Reference optima ---------------------------------------------------------------------------
     def reference(self, name: str = "AW_seat") -> ReferenceResult:
-        """Best FEASIBLE design of one objective (deterministic; :func:`qcar_gym.reference.
+        """Best FEASIBLE design of one objective (deterministic; :func:`qcar_gym.references.solver.
         constrained_reference_minimum`), solved once per problem fingerprint in this process (or taken from
-        references imported with :func:`qcar_gym.problem.import_references`). ``AW_seat`` at one of the shipped
+        references imported with :func:`qcar_gym.problems.paper.problem.import_references`). ``AW_seat`` at one of the shipped
         dataset's 150 conditions (same fingerprint: parameters, condition and solver version) is that row's
         design, as :func:`qcar_gym.reference_for` gives it; a row without a feasible design raises ``ValueError``
         as the solver does."""
         key = self._key(name)
         res = known_reference(self.fingerprint(), key)  # solved before, or imported (import_references)
         if res is None:
-            from .conditions import _shipped_reference  # the shipped dataset's row, or None
+            from qcar_gym.problems.conditions import _shipped_reference  # the shipped dataset's row, or None
 
             shipped = _shipped_reference(self, key)
             res = remember_reference(self.fingerprint(), key, shipped if shipped is not None
@@ -242,11 +242,11 @@ class RideProblem(ParamsDesignBox):
 
     def default_penalty(self, name: str = "AW_seat") -> float:
         """The env's default weight ``P`` of the total violation in ``f + P v`` for objective ``name``: the
-        project's one exact-penalty rule (:func:`qcar_gym.penalty.exact_penalty`) at this problem's condition,
+        project's one exact-penalty rule (:func:`qcar_gym.problems.penalty.exact_penalty`) at this problem's condition,
         ``P = 10 max(r, s)`` over a 7^4 grid of the box with ``r`` the largest ``(f* - f(x)) / v(x)`` over its
         infeasible designs (``f*`` the best feasible value, :meth:`reference`) and ``s = (max f - min f) / max v``.
         With ``P > r`` no infeasible grid design scores better than the constrained optimum; see
-        :mod:`qcar_gym.penalty`. Units: objective per unit violation. Memoised per problem and objective."""
+        :mod:`qcar_gym.problems.penalty`. Units: objective per unit violation. Memoised per problem and objective."""
         return exact_penalty(self, self._key(name))
 
     def fingerprint(self) -> str:
@@ -265,7 +265,7 @@ class RideProblem(ParamsDesignBox):
 
 #: Full-factorial grids of the box whose unit-density variances are kept per parameter set (driver mass
 #: included) for the life of the process: the constrained reference solver's and the exact-penalty rule's. Road
-#: class and speed only scale the variances (:func:`qcar_gym.stationary.unit_variances`), so every condition with
+#: class and speed only scale the variances (:func:`qcar_gym.metrics.stationary.unit_variances`), so every condition with
 #: the same parameters reuses them: a reference solve costs its polish only, a dataset of many roads per mass one
 #: grid per mass.
 CACHED_GRIDS: tuple[int, ...] = (CONSTRAINED_SOLVER_GRID, PENALTY_GRID)
@@ -318,7 +318,7 @@ def _names_list(names) -> list[str]:
 
 
 def make_ride_problem(road_class: str = "C", speed: float = 25.0, s_max: float = 0.035, **overrides) -> RideProblem:
-    """The ride problem of a scenario, with any :class:`~qcar_gym.params.Params` field overridden by keyword.
+    """The ride problem of a scenario, with any :class:`~qcar_gym.model.params.Params` field overridden by keyword.
 
     Raises ``ValueError`` for an unknown road class, ``speed`` or ``s_max`` not finite and > 0, or an unknown
     keyword (naming the allowed ones).

@@ -16,16 +16,16 @@ from typing import Callable
 
 import numpy as np
 
-from .fileio import atomic_write_text, read_package_json
-from .metrics import METRICS, MIXED_TERMS, mixed_objective
-from .model import as_designs
-from .params import DESIGN_NAMES, Params, ParamsDesignBox, make_params
-from .resolution import check_resolved
-from .reference import SOLVER_VERSION, GridValues, ReferenceResult, grid_values, reference_minima
-from .road_metrics import road_metrics
-from .roads import Road, StepRoad, make_road
-from .simulate import simulate
-from .step_metrics import step_metrics
+from qcar_gym.utils.fileio import atomic_write_text, package_data_path, read_package_json
+from qcar_gym.metrics.definitions import METRICS, MIXED_TERMS, mixed_objective
+from qcar_gym.model.state_space import as_designs
+from qcar_gym.model.params import DESIGN_NAMES, Params, ParamsDesignBox, make_params
+from qcar_gym.model.resolution import check_resolved
+from qcar_gym.references.solver import SOLVER_VERSION, GridValues, ReferenceResult, grid_values, reference_minima
+from qcar_gym.metrics.road import road_metrics
+from qcar_gym.model.roads import Road, StepRoad, make_road
+from qcar_gym.model.simulate import simulate
+from qcar_gym.metrics.step import step_metrics
 
 #: Objectives a caller can minimise; ``"mixed"`` is ``J_mixed`` (paper eq. 5).
 OBJECTIVES: tuple[str, ...] = ("mixed", "HA", "CF", "SD", "TD", "SMA")
@@ -53,7 +53,7 @@ class Problem(ParamsDesignBox):
     params : Params
         Physical parameters, time grid and design box.
     road : Road
-        The road scenario (:class:`~qcar_gym.roads.StepRoad` for the paper).
+        The road scenario (:class:`~qcar_gym.model.roads.StepRoad` for the paper).
     names : tuple of str
         ``("k_c", "c_c", "k_s", "c_s")``.
     bounds : ndarray (4, 2)
@@ -96,13 +96,13 @@ class Problem(ParamsDesignBox):
     # Conditions ---------------------------------------------------------------------------------
     @property
     def conditions(self) -> dict[str, float]:
-        """This problem's condition values (``{"m": driver mass [kg]}``; see :mod:`qcar_gym.conditions`)."""
+        """This problem's condition values (``{"m": driver mass [kg]}``; see :mod:`qcar_gym.problems.conditions`)."""
         return {"m": self.params.m}
 
     def with_conditions(self, **conditions) -> "Problem":
         """The same problem (road, other parameters) at another condition, e.g. ``with_conditions(m=80.0)``
         (checked against :func:`qcar_gym.condition_space` ``("paper")``)."""
-        from .conditions import condition_space
+        from qcar_gym.problems.conditions import condition_space
 
         c = condition_space(self.problem_name).check(conditions, 1)
         return Problem(self.params.replace(m=float(c["m"][0])) if "m" in c else self.params, self.road)
@@ -118,7 +118,7 @@ class Problem(ParamsDesignBox):
     def _condition_ideal(self) -> dict[str, float]:
         """The ideal point, from the shipped dataset of optimal designs when it holds this problem (same
         fingerprint: parameters, road and solver version), else :attr:`ideal` (solved and memoised)."""
-        from .dataset import shipped_dataset
+        from qcar_gym.problems.datasets import shipped_dataset
 
         data = shipped_dataset(self.problem_name)
         if data is not None and all(f"ideal_{k}" in data.columns for k in MIXED_TERMS):
@@ -134,7 +134,7 @@ class Problem(ParamsDesignBox):
         ``conditions``: optional per-row conditions ``{"m": (n,) or scalar}`` (driver mass [kg] in the range of
         :func:`qcar_gym.condition_space`); row ``i`` is evaluated at condition ``i`` in the same batched call.
         """
-        from .conditions import per_row
+        from qcar_gym.problems.conditions import per_row
 
         X = as_designs(X, self.params)
         c = per_row(self, conditions, X.shape[0])
@@ -161,12 +161,12 @@ class Problem(ParamsDesignBox):
         return m
 
     def _row_masses(self, X, conditions: dict) -> np.ndarray:
-        from .conditions import per_row
+        from qcar_gym.problems.conditions import per_row
 
         return per_row(self, conditions, as_designs(X, self.params).shape[0])["m"]
 
     def response(self, X):
-        """Sampled time series (:class:`~qcar_gym.simulate.Response`) of designs ``X`` for plotting.
+        """Sampled time series (:class:`~qcar_gym.model.simulate.Response`) of designs ``X`` for plotting.
 
         ``X`` of shape ``(n, 4)`` gives series ``(n, n_samples)``; ONE design of shape ``(4,)`` gives 1-D series
         ``(n_samples,)`` like ``resp.t``, so ``plt.plot(resp.t, resp.z_t)`` works.
@@ -178,9 +178,9 @@ class Problem(ParamsDesignBox):
 
     def weighted_response(self, X):
         """The sampled response with the exact ISO 2631-1 Wk-weighted seat and head accelerations
-        (:class:`~qcar_gym.weighted.WeightedResponse`: ``.response``, ``.aw_seat``, ``.aw_head`` and
+        (:class:`~qcar_gym.metrics.weighted.WeightedResponse`: ``.response``, ``.aw_seat``, ``.aw_head`` and
         ``.metrics()`` -> ``AW``, ``VDV``, ``MTVV`` of each) on this problem's road (step, bump or ISO)."""
-        from .weighted import weighted_response
+        from qcar_gym.metrics.weighted import weighted_response
 
         X = as_designs(X, self.params)
         return weighted_response(self.params, X, self._profile())
@@ -256,7 +256,7 @@ class Problem(ParamsDesignBox):
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """Run the reference solver now for one objective, ignoring any cache of optima (for checks and cache
-        regeneration); keyword arguments go to :func:`~qcar_gym.reference.reference_minima`."""
+        regeneration); keyword arguments go to :func:`~qcar_gym.references.solver.reference_minima`."""
         return self.solve_references([name], **kwargs)[objective_key(name)]
 
     def solve_references(self, names, *, ideal: dict | None = None, **kwargs) -> dict[str, ReferenceResult]:
@@ -491,7 +491,7 @@ def write_reference_cache(path=None, progress=print) -> str:
     entry["mixed"] = {"x": res.x.tolist(), "fun": res.fun, "nfev": res.nfev}
     progress(f"mixed: J* = {res.fun:.12g} at {np.array2string(res.x, precision=6)}")
     if path is None:
-        path = pathlib.Path(__file__).parent / "data" / _CACHE_FILE
+        path = package_data_path(_CACHE_FILE)
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     data = {prob.fingerprint(): entry}
@@ -513,23 +513,23 @@ def make_paper_problem(preset: str = "paper", *, road: "str | Road" = "step", ro
     road_kwargs : dict, optional
         Arguments of the named road (e.g. ``{"road_class": "C", "speed": 20, "seed": 1}``).
     **overrides
-        Any :class:`~qcar_gym.params.Params` field: ``m, m_s, m_u, k_y, c_t, k_t, h, T, dt, bounds, ...``.
+        Any :class:`~qcar_gym.model.params.Params` field: ``m, m_s, m_u, k_y, c_t, k_t, h, T, dt, bounds, ...``.
 
     Raises
     ------
     ValueError
         For an unknown name or a bad value, and for a problem its grid does not resolve: fewer than 10 samples per
         period of the fastest mode or of the road's shortest feature, or a horizon shorter than the slowest mode's
-        time constant (:mod:`qcar_gym.resolution`).
+        time constant (:mod:`qcar_gym.model.resolution`).
     """
     params = make_params(preset, **overrides)
     return Problem(params, make_road(road, **(road_kwargs or {})))
 
 
 def make_problem(name: str = "paper", **kwargs):
-    """A registered design problem by name (:func:`qcar_gym.problems.make_problem`): ``"paper"`` (keywords
+    """A registered design problem by name (:func:`qcar_gym.problems.registry.make_problem`): ``"paper"`` (keywords
     ``road=, road_kwargs=, **Params overrides``) or ``"ride"`` (``road_class=, speed=, s_max=, **overrides``)."""
-    from .problems import make_problem as _make
+    from qcar_gym.problems.registry import make_problem as _make
 
     return _make(name, **kwargs)
 

@@ -10,7 +10,7 @@ The ``"robust"`` problem wraps a base problem that has a driver-mass condition `
 
 Constraints are required for every driver: each constraint value is the max over the same masses (grid and
 nodes). One robust evaluation of a design is ONE batched call of the base evaluator over ``n x (masses)`` rows
-(per-row driver masses, :mod:`qcar_gym.conditions`); an optimiser's ``nfev`` counts robust evaluations.
+(per-row driver masses, :mod:`qcar_gym.problems.conditions`); an optimiser's ``nfev`` counts robust evaluations.
 
 Accuracy (measured by ``tests/test_robust.py`` on 20 random designs of the ride problem, against a composite
 Simpson rule over 2001 masses; for the normal, over mean +- 8 sd with the core evaluator): with the default 8
@@ -39,10 +39,10 @@ from typing import Callable
 
 import numpy as np
 
-from .conditions import MASS_RANGE, condition_space
-from .model import as_designs
-from .penalty import exact_penalty
-from .reference import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
+from qcar_gym.problems.conditions import MASS_RANGE, condition_space
+from qcar_gym.model.state_space import as_designs
+from qcar_gym.problems.penalty import exact_penalty
+from qcar_gym.references.solver import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
 
 #: Relative accuracy of the default Gauss-Legendre mean (8 nodes) of every ride metric (tested).
 QUADRATURE_RTOL = 1e-9
@@ -291,10 +291,10 @@ class RobustProblem:
     # Reference -------------------------------------------------------------------------------------
     def reference(self, name: str | None = None) -> ReferenceResult:
         """Best (feasible for every driver) design of an objective by the project's deterministic constrained
-        reference solver (:func:`qcar_gym.reference.constrained_reference_minimum`); solved once per fingerprint
-        in this process, or taken from references imported with :func:`qcar_gym.problem.import_references` (as
+        reference solver (:func:`qcar_gym.references.solver.constrained_reference_minimum`); solved once per fingerprint
+        in this process, or taken from references imported with :func:`qcar_gym.problems.paper.problem.import_references` (as
         ``qcar bench`` shares them with its workers), under the explicit (``AW_seat_mean``) or the short name."""
-        from .problem import known_reference, remember_reference
+        from qcar_gym.problems.paper.problem import known_reference, remember_reference
 
         name = self.default_objective if name is None else name
         key = self._key(name)
@@ -308,7 +308,7 @@ class RobustProblem:
 
     def default_penalty(self, name: str | None = None) -> float:
         """The default weight ``P`` of the total violation in ``f + P v`` (the design env's reward) for objective
-        ``name`` (default: the problem's): the project's one exact-penalty rule, :func:`qcar_gym.penalty.
+        ``name`` (default: the problem's): the project's one exact-penalty rule, :func:`qcar_gym.problems.penalty.
         exact_penalty`, on this problem's robust objective and its max-over-masses constraints (``P = 10 max(r,
         s)`` over a 7^4 grid of the box, ``f*`` from :meth:`reference`); ``0.0`` without constraints (base
         ``"paper"``). Costs the reference solve and 2 401 robust evaluations; memoised."""
@@ -349,7 +349,7 @@ def make_robust_problem(base: str = "ride", objective: str | None = None, statis
     **base_kwargs
         Keywords of the base problem (``road_class=``, ``speed=``, ``s_max=``, Params overrides except ``m``).
     """
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     if not isinstance(base, str) or base == "robust":
         raise ValueError(f"base must be the name of a registered problem with a mass condition, got {base!r}")
@@ -412,8 +412,8 @@ def price_of_robustness(objective: str = "AW_seat", masses=None, base: str = "ri
                         distribution: str | MassDistribution = "uniform", **base_kwargs) -> PriceOfRobustness:
     """Solve the mean- and worst-case robust designs and each mass's own optimum, and evaluate every design at
     every mass (``masses`` default: 7 equally spaced over the distribution's support)."""
-    from .conditions import reference_for
-    from .problems import make_problem
+    from qcar_gym.problems.conditions import reference_for
+    from qcar_gym.problems.registry import make_problem
 
     probs = {s: make_robust_problem(base, objective, s, distribution, **base_kwargs) for s in STATISTICS}
     dist = probs["mean"].distribution

@@ -2,12 +2,12 @@
 
 :func:`build_dataset` solves the reference optimum (the project's deterministic reference solver, constrained on
 the ride problem) at each condition of a seeded uniform sample or a full-factorial grid of the problem's condition
-space (:mod:`qcar_gym.conditions`), and writes in ``DIR``:
+space (:mod:`qcar_gym.problems.conditions`), and writes in ``DIR``:
 
 * ``dataset.csv`` (always) and ``dataset.parquet`` (with pyarrow, the ``data`` extra): one row per condition --
   the conditions, ``feasible`` (whether the condition has a feasible design), the reference design
   ``k_c, c_c, k_s, c_s``, ``objective`` (its value), every metric and constraint value at it, on a constrained
-  problem the condition's share of the exact-penalty rule (:mod:`qcar_gym.penalty`: ``penalty_bound`` = ``r``,
+  problem the condition's share of the exact-penalty rule (:mod:`qcar_gym.problems.penalty`: ``penalty_bound`` = ``r``,
   NaN where infeasible, and ``penalty_f_min, penalty_f_max, penalty_v_max`` over the rule's 7^4 grid), the
   solver's ``nfev`` and the problem ``fingerprint``; on the paper problem with ``J_mixed`` also the ideal point
   ``ideal_HA, ideal_CF, ideal_SD, ideal_TD`` it was normalised by. Infeasible conditions have empty (NaN) design,
@@ -39,10 +39,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .conditions import ConditionSpace, condition_space
-from .fileio import atomic_write_bytes, atomic_write_text
-from .metrics import MIXED_TERMS
-from .penalty import PENALTY_GRID, PenaltyTerms, penalty_over_conditions, penalty_rule, penalty_terms, pool
+from qcar_gym.problems.conditions import ConditionSpace, condition_space
+from qcar_gym.utils.fileio import atomic_write_bytes, atomic_write_text
+from qcar_gym.metrics.definitions import MIXED_TERMS
+from qcar_gym.problems.penalty import PENALTY_GRID, PenaltyTerms, penalty_over_conditions, penalty_rule, penalty_terms, pool
 
 #: Accuracy the reference solver guarantees (and its tests check) for each row's optimum.
 SOLVER_ACCURACY = "global over the box, deterministic, objective within 1e-6 relative of the true minimum"
@@ -85,14 +85,14 @@ class Sampling:
 
 def default_objective(problem: str) -> str:
     """The problem's default objective: ``"mixed"`` (paper), ``"AW_seat"`` (ride)."""
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     return make_problem(problem).objective_names[0]
 
 
 def _canonical_objective(prob, objective: str) -> str:
     if prob.problem_name == "paper":
-        from .problem import objective_key
+        from qcar_gym.problems.paper.problem import objective_key
 
         return objective_key(objective)
     prob._key(objective)  # raises for an unknown ride objective
@@ -101,7 +101,7 @@ def _canonical_objective(prob, objective: str) -> str:
 
 def solve_row(problem: str, objective: str, condition: dict[str, Any], problem_kwargs: dict | None = None) -> dict:
     """One dataset row: the reference optimum of ``problem`` at ``condition`` with its metrics and constraints."""
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     prob = make_problem(problem, **(problem_kwargs or {}), **condition)
     key = _canonical_objective(prob, objective)
@@ -127,7 +127,7 @@ def solve_row(problem: str, objective: str, condition: dict[str, Any], problem_k
     if key == "mixed":
         for k in MIXED_TERMS:
             row[f"ideal_{k}"] = float(prob.ideal[k])
-    if prob.constraint_names:  # this condition's share of the exact-penalty rule (qcar_gym.penalty)
+    if prob.constraint_names:  # this condition's share of the exact-penalty rule (qcar_gym.problems.penalty)
         terms = penalty_terms(prob, key, None if ref is None else ref.fun)
         row["penalty_bound"] = nan if ref is None else terms.r
         row["penalty_f_min"], row["penalty_f_max"], row["penalty_v_max"] = terms.f_min, terms.f_max, terms.v_max
@@ -139,7 +139,7 @@ def solve_row(problem: str, objective: str, condition: dict[str, Any], problem_k
 
 
 def _version() -> str:
-    from . import __version__
+    from qcar_gym import __version__
 
     return __version__
 
@@ -178,7 +178,7 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
     if both:
         raise ValueError(f"problem_kwargs may not set conditions {both}: they come from the sampling")
     objective = objective if objective is not None else default_objective(problem)
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     base = make_problem(problem, **problem_kwargs)
     objective = _canonical_objective(base, objective)
@@ -253,12 +253,12 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
 
 
 def _solver_card(prob) -> dict:
-    from . import reference
+    from qcar_gym.references import solver as reference
 
     if prob.constraint_names:
-        return {"name": "qcar_gym.reference.constrained_reference_minimum", "version": reference.CONSTRAINED_SOLVER_VERSION,
+        return {"name": "qcar_gym.references.solver.constrained_reference_minimum", "version": reference.CONSTRAINED_SOLVER_VERSION,
                 "accuracy": SOLVER_ACCURACY + "; the best FEASIBLE design (ValueError where none is: feasible=false)"}
-    return {"name": "qcar_gym.reference.reference_minimum", "version": reference.SOLVER_VERSION,
+    return {"name": "qcar_gym.references.solver.reference_minimum", "version": reference.SOLVER_VERSION,
             "accuracy": SOLVER_ACCURACY}
 
 
@@ -348,7 +348,7 @@ _PENALTY_MEMO: dict[tuple, float] = {}
 
 
 def dataset_penalty(data: Dataset) -> float:
-    """The exact-penalty rule (:mod:`qcar_gym.penalty`) pooled over EVERY condition of a constrained problem's
+    """The exact-penalty rule (:mod:`qcar_gym.problems.penalty`) pooled over EVERY condition of a constrained problem's
     dataset, for the dataset's objective: the default weight of a contextual env drawing from those conditions.
 
     A card written under the current rule holds it (``card["penalty"]``, ``card["penalty_rule"]``). An older card
@@ -358,7 +358,7 @@ def dataset_penalty(data: Dataset) -> float:
     card = data.card
     if card.get("penalty_rule") == penalty_rule() and "penalty" in card:
         return float(card["penalty"])
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     names = [c["name"] for c in card["conditions"]]
     key = (card["problem"], card["objective"], json.dumps(card.get("problem_kwargs", {}), sort_keys=True),

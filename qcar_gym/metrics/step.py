@@ -11,7 +11,7 @@ so every output used by the metrics is a sum of modes ``y(t) = sum_i r_i exp(lam
   ``sum_i |r_i| |exp(lam_i t_k)|`` (an upper bound on every later sample) is below the running maximum.
 
 Designs with an ill-conditioned eigenvalue (near-repeated modes, where modal sums lose digits) are
-evaluated instead on the exact sampled response (:func:`qcar_gym.simulate.simulate`), so the result is exact
+evaluated instead on the exact sampled response (:func:`qcar_gym.model.simulate.simulate`), so the result is exact
 either way.
 """
 
@@ -22,13 +22,13 @@ from math import factorial
 
 import numpy as np
 
-from .metrics import METRICS, response_metrics
-from .model import IS, IT, IU
-from . import modes as _modes_module
-from .modes import cmul, modes, real_signal_modes
-from .params import Params
-from .roads import StepRoad
-from .simulate import simulate
+from qcar_gym.metrics.definitions import METRICS, response_metrics
+from qcar_gym.model.state_space import IS, IT, IU
+from qcar_gym.model import modes as _modes_module
+from qcar_gym.model.modes import cmul, modes, real_signal_modes
+from qcar_gym.model.params import Params
+from qcar_gym.model.roads import StepRoad
+from qcar_gym.model.simulate import simulate
 
 _BLOCK_SAMPLES = 4096  # peak search: samples x designs evaluated per block (a small batch takes long blocks)
 _BLOCK = 32  # shortest block [samples] of the peak search
@@ -97,7 +97,7 @@ def _quad(r: np.ndarray, kernel: np.ndarray) -> np.ndarray:
 def _peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarray:
     """``max_k |Re sum_i r_i exp(lam_i k dt)|`` over ``k < n_samples``, stopping on the envelope bound.
 
-    The signal is real, so each conjugate pair counts once with weight 2 (:func:`~qcar_gym.modes.real_signal_modes`).
+    The signal is real, so each conjugate pair counts once with weight 2 (:func:`~qcar_gym.model.modes.real_signal_modes`).
     """
     n = r.shape[0]
     block = int(np.clip(2 ** int(np.log2(max(_BLOCK_SAMPLES // n, 1))), _BLOCK, 512))

@@ -2,7 +2,7 @@
 
 Method (deterministic, no randomness). For a pair ``(f_a, f_b)`` of batched objectives over the box:
 
-1. Each objective's global minimum by the project's reference solver (:func:`~qcar_gym.reference.reference_minimum`)
+1. Each objective's global minimum by the project's reference solver (:func:`~qcar_gym.references.solver.reference_minimum`)
    gives the two anchors of the front (``x_a* = argmin f_a``, ``x_b*``) and the range of each objective on the
    front, ``[f_b(x_b*), f_b(x_a*)]`` and ``[f_a(x_a*), f_a(x_b*)]``.
 2. Two sweeps: ``min f_a s.t. f_b <= ε`` for ``n_eps`` values of ``ε`` evenly spaced over ``f_b``'s range, and
@@ -47,8 +47,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .fileio import atomic_write_text, read_package_json
-from .reference import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
+from qcar_gym.utils.fileio import atomic_write_text, package_data_path, read_package_json
+from qcar_gym.references.solver import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
 
 #: Version of the front method; part of every cache key (bump when the method changes).
 FRONT_VERSION = 2
@@ -373,12 +373,12 @@ def write_front_cache(path=None, problems=tuple(SHIPPED_PAIRS), options: FrontOp
     them into the package's front file (or ``path``), keeping the entries of the problems not recomputed. A
     recomputed problem's older entries go: those of its fingerprint (other options or front version) and those of
     an earlier fingerprint of it (a changed solver version or preset), recognised by holding the same pairs."""
-    from .problems import make_problem
+    from qcar_gym.problems.registry import make_problem
 
     unknown = sorted(set(problems) - set(SHIPPED_PAIRS))
     if unknown:
         raise ValueError(f"problems {unknown} have no shipped fronts; allowed: {list(SHIPPED_PAIRS)}")
-    path = pathlib.Path(path) if path is not None else pathlib.Path(__file__).parent / "data" / _CACHE_FILE
+    path = pathlib.Path(path) if path is not None else package_data_path(_CACHE_FILE)
     data = json.loads(path.read_text()) if path.is_file() else {}
     for name in problems:
         prob = make_problem(name)

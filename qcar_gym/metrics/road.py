@@ -1,10 +1,10 @@
 """Metrics of the response to any sampled road, in modal coordinates: the fast path for non-step roads.
 
-Each mode obeys ``xi' = lam xi + b u`` with ``b = k_y v_u / den`` (see :mod:`qcar_gym.modes`). With the road
+Each mode obeys ``xi' = lam xi + b u`` with ``b = k_y v_u / den`` (see :mod:`qcar_gym.model.modes`). With the road
 linear between samples (first-order hold) the exact recursion is
 ``xi_k = mu xi_{k-1} + beta0 u_{k-1} + beta1 u_k``, ``xi_0 = 0``, ``mu = exp(lam dt)``,
 ``beta0 = b dt (phi1 - phi2)``, ``beta1 = b dt phi2``, ``phi1(z) = (e^z - 1) / z``,
-``phi2(z) = (e^z - 1 - z) / z^2``, ``z = lam dt``: the same samples as :func:`qcar_gym.simulate.simulate`.
+``phi2(z) = (e^z - 1 - z) / z^2``, ``z = lam dt``: the same samples as :func:`qcar_gym.model.simulate.simulate`.
 
 It is evaluated in blocks of ``B`` samples, so that nearly all the work is a few matrix products:
 
@@ -23,7 +23,7 @@ It is evaluated in blocks of ``B`` samples, so that nearly all the work is a few
   end is taken off exactly.
 
 Outputs: head and sprung accelerations ``a_t, a_s`` (no feed-through), suspension and tyre deflections;
-the metrics are the trapezoid formulas of :mod:`qcar_gym.metrics` on those samples. Every design is computed
+the metrics are the trapezoid formulas of :mod:`qcar_gym.metrics.definitions` on those samples. Every design is computed
 from its own row only (no quantity mixes designs), so a design's metrics do not depend on its batch neighbours.
 Designs with an ill-conditioned eigenvalue use ``simulate``.
 """
@@ -34,12 +34,12 @@ import functools
 
 import numpy as np
 
-from .metrics import response_metrics
-from .model import IS, IT, IU
-from . import modes as _modes_module
-from .modes import modes, real_signal_modes
-from .params import Params
-from .simulate import simulate
+from qcar_gym.metrics.definitions import response_metrics
+from qcar_gym.model.state_space import IS, IT, IU
+from qcar_gym.model import modes as _modes_module
+from qcar_gym.model.modes import modes, real_signal_modes
+from qcar_gym.model.params import Params
+from qcar_gym.model.simulate import simulate
 
 _BLOCK = 16  # samples per block: the Toeplitz product costs ~B flops a sample, the block recursion ~1/B
 _CHUNK = 128  # designs per modal decomposition and block recursion (~2.5 MB of block states: stays in cache)

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import first_order_matrix, mass_stiffness_damping
-from .params import Params
+from qcar_gym.model.state_space import first_order_matrix, mass_stiffness_damping
+from qcar_gym.model.params import Params
 
 
 #: Designs with an eigenvalue condition number above this are evaluated on the 8x8 sampled response instead

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import IP, IS, IT, IU, N_STATE, state_space
-from .params import Params
+from qcar_gym.model.state_space import IP, IS, IT, IU, N_STATE, state_space
+from qcar_gym.model.params import Params
 
 
 @dataclass(frozen=True)

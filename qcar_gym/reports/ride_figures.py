@@ -15,12 +15,12 @@ import pathlib
 
 import numpy as np
 
-from .fileio import atomic_savefig
-from .iso2631 import COMFORT_RANGES, wk_gain
-from .ride import RideProblem, make_ride_problem
-from .stationary import output_psd
+from qcar_gym.utils.fileio import atomic_savefig
+from qcar_gym.metrics.iso2631 import COMFORT_RANGES, wk_gain
+from qcar_gym.problems.ride.problem import RideProblem, make_ride_problem
+from qcar_gym.metrics.stationary import output_psd
 
-_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 _COLOURS = {"lower": "tab:blue", "upper": "tab:orange", "optimum": "tab:green"}
 

@@ -2,7 +2,7 @@
 
 For each statistic (mean over the driver-mass distribution, worst case over its mass grid) the robust optimum is
 solved once; it, and the nominal design (the optimum at the base problem's own driver mass), are evaluated at
-each mass of the table and set against that mass's own optimum ``f*(m)`` (:func:`qcar_gym.robust.
+each mass of the table and set against that mass's own optimum ``f*(m)`` (:func:`qcar_gym.problems.robust.problem.
 price_of_robustness`).
 """
 
@@ -15,10 +15,10 @@ import pathlib
 
 import numpy as np
 
-from .fileio import atomic_savefig, atomic_write_text
-from .robust import MassDistribution, PriceOfRobustness, price_of_robustness
+from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
+from qcar_gym.problems.robust.problem import MassDistribution, PriceOfRobustness, price_of_robustness
 
-_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.fileio.atomic_savefig
+_DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
 _LABELS = {"mean": "robust (mean)", "worst": "robust (worst case)", "nominal": "nominal"}
 
