@@ -1,6 +1,6 @@
 """Median relative gap to the reference optimum of J_mixed, per optimiser and budget.
 
-    python experiments/gap_table.py [--budgets 100 500 2000] [--seeds 5] [--methods ga cmaes de rl random]
+    python experiments/scripts/gap_table.py [--budgets 100 500 2000] [--seeds 5] [--methods ga cmaes de rl random]
 
 For every method (default: all registered) and budget, runs ``optimizers.minimize`` on the paper preset's
 ``J_mixed`` (step road) for seeds ``0 .. seeds-1``, each run at exactly that budget with default options, and

@@ -1,6 +1,6 @@
 """pytest plugin: CPU seconds of each test, its subprocesses and pool workers included (``getrusage``).
 
-    PYTHONPATH=tests python -m pytest -q -p no:cacheprovider -p cpu_per_test [--cpu-top N] [--cpu-json FILE]
+    PYTHONPATH=experiments/scripts python -m pytest -q -p no:cacheprovider -p cpu_per_test [--cpu-top N] [--cpu-json FILE]
 
 prints the ``N`` (default 15) tests with the most CPU time (self + children, as ``/usr/bin/time`` counts) and the
 sum over all tests; ``--cpu-json`` also writes ``[nodeid, self_s, children_s, wall_s]`` rows. Children's time is

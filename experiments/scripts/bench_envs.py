@@ -1,6 +1,6 @@
 """Steps per second of the design envs: batched vector env (and SB3 adapter) vs a loop over one single env.
 
-Run: ``python -m experiments.bench_envs`` (options: ``--sizes 1 64 4096 --min-time 1.0 --objective mixed``).
+Run: ``python experiments/scripts/bench_envs.py`` (options: ``--sizes 1 64 4096 --min-time 1.0 --objective mixed``).
 
 For each N the baseline is, in the same run, N sequential ``reset`` + ``step`` calls of one
 ``gym.make("qcar_gym/SeatSuspension-v0")`` env (one evaluation per step); the vector env

@@ -1,7 +1,7 @@
 """Throughput of the sampled-road evaluator (bump, ISO 8608 road) against a naive batched first-order-hold
 recurrence on the same samples, one core.
 
-    python experiments/bench_road.py [--naive-designs 2000] [--repeat 3]
+    python experiments/scripts/bench_road.py [--naive-designs 2000] [--repeat 3]
 
 The baseline is :func:`qcar_gym.model.simulate.simulate` (the exact 8x8 FOH recursion ``x_{k+1} = Phi x_k +
 G0 u_k + G1 u_{k+1}`` vectorised over designs, chunks of 500) followed by the trapezoid metrics. Prints
@@ -25,7 +25,7 @@ from qcar_gym.metrics.definitions import METRICS, response_metrics  # noqa: E402
 from qcar_gym.metrics.road import road_metrics  # noqa: E402
 from qcar_gym.model.simulate import simulate  # noqa: E402
 
-from experiments.timing import best_cpu_time  # noqa: E402
+from timing import best_cpu_time  # noqa: E402
 
 
 def naive(prob, X, chunk=500):

@@ -1,7 +1,7 @@
 """Throughput of the ride problem's exact stationary evaluator against ``scipy.linalg.solve_continuous_lyapunov``
 per design, on one core (CPU time of this process, so other load on the machine does not count).
 
-    python -m experiments.bench_ride [--lyap-designs 200] [--repeat 3]
+    python experiments/scripts/bench_ride.py [--lyap-designs 200] [--repeat 3]
 
 Prints designs/s of ``RideProblem.evaluate`` (metrics and constraints: one pass) for batches of 1, 100 and
 10 000 random designs of the default ride problem, the same for the per-design Lyapunov baseline (the real
@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 import qcar_gym  # noqa: E402
 from qcar_gym.metrics.stationary import STATIONARY_METRICS, lyapunov_metrics, stationary_metrics  # noqa: E402
 
-from experiments.timing import best_cpu_time  # noqa: E402
+from timing import best_cpu_time  # noqa: E402
 
 
 def main() -> None:

@@ -1,7 +1,7 @@
 """Compare the per-test CPU files of two suite runs (``--cpu-json`` of :mod:`cpu_per_test`) on a machine whose
 speed drifts between runs.
 
-    python tests/cpu_compare.py BASE.json RUN.json [RUN2.json ...] [--calibrate FILE ...]
+    python experiments/scripts/cpu_compare.py BASE.json RUN.json [RUN2.json ...] [--calibrate FILE ...]
 
 The machine's speed in each run is estimated from tests present in every file: the ratio of their summed CPU time
 to BASE's (``--calibrate``: only the tests of these test files, e.g. files the change does not touch; default:

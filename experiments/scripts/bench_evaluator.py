@@ -1,6 +1,6 @@
 """Throughput of the paper-scenario evaluator against ``scipy.signal.lsim``, under default and one-thread BLAS.
 
-    python experiments/bench_evaluator.py [--lsim-designs 30] [--repeat 3]
+    python experiments/scripts/bench_evaluator.py [--lsim-designs 30] [--repeat 3]
 
 Run it WITHOUT ``OMP_NUM_THREADS``/``OPENBLAS_NUM_THREADS`` set to see what users get. Prints, for batches of
 1, 100 and 10 000 random designs of ``Problem.metrics``: designs per wall-clock second and per CPU second

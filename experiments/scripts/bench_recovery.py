@@ -1,6 +1,6 @@
 """Cost of recovering from a worker process that dies mid-sweep, against the same sweep without a crash.
 
-    python experiments/bench_recovery.py [--jobs 2] [--seeds 3] [--budget 2000]
+    python experiments/scripts/bench_recovery.py [--jobs 2] [--seeds 3] [--budget 2000]
 
 Runs one small sweep (problems mixed and HA; optimisers random, cmaes, de) twice in fresh folders with
 ``--jobs`` local workers: clean, then with the worker running (mixed, random, seed 0) killed by ``os._exit``

@@ -1,7 +1,7 @@
 """Time of the reference solver (version 3) against version 1 (``method="legacy"``) in the same run, one core.
 
-    python experiments/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy] [--constrained-only]
-    python experiments/bench_reference.py --dataset
+    python experiments/scripts/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy] [--constrained-only]
+    python experiments/scripts/bench_reference.py --dataset
 
 For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, with
 both solvers, and prints CPU seconds (``time.process_time``, one thread), the optimum values and their relative

@@ -1,6 +1,6 @@
 """Throughput of per-row conditions against a single-condition batch, in the same run (CPU time, one core).
 
-    OMP_NUM_THREADS=1 python -m experiments.bench_conditions [--batch 10000] [--repeat 3]
+    OMP_NUM_THREADS=1 python experiments/scripts/bench_conditions.py [--batch 10000] [--repeat 3]
 
 For the ride problem (stationary evaluator) and the paper step problem (closed-form step metrics): designs/s of
 ``prob.evaluate(X)`` / ``prob.metrics(X)`` at the problem's own condition, and of the same call with a different,
@@ -15,7 +15,7 @@ import numpy as np
 
 import qcar_gym
 
-from experiments.timing import best_cpu_time
+from timing import best_cpu_time
 
 
 def _rate(fn, n: int, repeat: int) -> float:
