@@ -46,6 +46,9 @@ class Optimizer(abc.ABC):
     Options: ClassVar[type] = NoOptions
     #: Registered name (set by :func:`optimizers.register`).
     name: ClassVar[str] = ""
+    #: Optional top-level packages the method imports when it runs (an extra of the package): a config that uses
+    #: the method is refused at load, naming the extra, when one is missing.
+    requires: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, bounds: np.ndarray, budget: int, rng: np.random.Generator, options):
         self.bounds = bounds

@@ -154,7 +154,7 @@ _GLOBAL_STATE_LOCK = threading.Lock()
 
 
 @contextlib.contextmanager
-def _torch_sandbox():
+def torch_sandbox():
     """One RL run at a time per process: one torch thread, and the numpy/python/torch global RNG states
     restored afterwards (SB3 seeds them)."""
     with _GLOBAL_STATE_LOCK, _saved_global_state():
@@ -231,6 +231,8 @@ class ReinforcementLearning(Optimizer):
     stable-baselines3 are the ``rl`` extra (``pip install "qcar-gym[rl]"``), imported only by a run.
     """
 
+    requires = ("torch", "stable_baselines3")
+
     Options = RLOptions
 
     def run(self, objective) -> str | None:
@@ -238,7 +240,7 @@ class ReinforcementLearning(Optimizer):
         check_buffer(plan, self.options, self.budget, self.dim)
         _require_rl_extra()
         seed = child_seed(self.rng)
-        with _torch_sandbox():
+        with torch_sandbox():
             return self._run(objective, plan, seed)
 
     def _make_model(self, env, plan: RLPlan, seed: int):

@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from qcar_gym.utils.exitcodes import EXIT_IOERR, EXIT_USAGE
+from qcar_gym.utils.exitcodes import EXIT_IOERR, EXIT_USAGE, io_error_message
 
 DESCRIPTION = ("qcar: evaluate a seat/suspension design, reproduce the paper's Table 1 and figures, recompute "
                "the reference optima, and run or report the optimiser benchmark.")
@@ -58,59 +58,44 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
+def problem_from_args(args: argparse.Namespace):
+    """The problem of ``--problem`` with ``--road-class/--speed/--s-max`` and ``--set KEY=VALUE`` as its keywords."""
+    from qcar_gym.problems.registry import make_problem
+    from qcar_gym.utils.settings import problem_keywords
+
+    return make_problem(args.problem, **problem_keywords(args))
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from qcar_gym.problems.paper.problem import make_problem
-
-    x = np.array([args.k_c, args.c_c, args.k_s, args.c_s], dtype=float)
-    scenario = {"road_class": args.road_class, "speed": args.speed, "s_max": args.s_max}
-    given = sorted(f"--{k.replace('_', '-')}" for k, v in scenario.items() if v is not None)
-    if args.problem == "paper":
-        if given:
-            raise ValueError(f"{', '.join(given)} apply to --problem ride only")
-        from qcar_gym.metrics.definitions import METRIC_UNITS
-
-        prob = make_problem("paper")
-        m = {k: float(v[0]) for k, v in prob.evaluate(x).items()}
-        units = {k: METRIC_UNITS[k] for k in m}
-        if args.json:
-            print(json.dumps({"problem": "paper", "design": dict(zip(prob.names, x.tolist())), "metrics": m,
-                              "units": units}, indent=2))
-            return 0
-        _print_design(prob.names, x)
-        for k, v in m.items():
-            print(f"{k:>12} = {v:.8g} {units[k]}")
-        return 0
-    prob = make_problem("ride", **{k: v for k, v in scenario.items() if v is not None})
+    prob = problem_from_args(args)
+    d = len(prob.design_names)
+    if len(args.x) != d:
+        raise ValueError(f"problem {prob.name!r} takes {d} design values {list(prob.design_names)}, got "
+                         f"{len(args.x)}: {args.x}")
+    x = np.array(args.x, dtype=float)
     m = {k: float(v[0]) for k, v in prob.evaluate(x).items()}
     g = {k: float(v[0]) for k, v in prob.constraints(x).items()}
-    feasible = all(v <= 0 for v in g.values())
-    labels = list(prob.comfort(x)[0])
+    facts = prob.design_facts(x)
     if args.json:
-        print(json.dumps({"problem": "ride", "scenario": prob.scenario.to_dict(),
-                          "design": dict(zip(prob.names, x.tolist())), "metrics": m,
-                          "constraints": g, "feasible": feasible, "comfort": labels,
+        print(json.dumps({"problem": prob.name, "config": prob.to_config(),
+                          "design": dict(zip(prob.design_names, x.tolist())), "metrics": m, "constraints": g,
+                          **({"feasible": all(v <= 0 for v in g.values())} if g else {}), **facts,
                           "units": {k: prob.units[k] for k in (*m, *g)}}, indent=2))
         return 0
-    sc = prob.scenario
-    print(f"ride problem: ISO 8608 class {sc.road_class} road at {sc.speed:g} m/s, working space s_max = "
-          f"{sc.s_max:g} m (stationary RMS values)")
-    _print_design(prob.names, x)
-    for k, v in m.items():
-        print(f"{k:>12} = {v:.6g} {prob.units[k]}")
-    explain = {"rattle": "3 SD_rms - s_max", "road_holding": "DTL - 1/3"}
-    for k, v in g.items():
-        state = "ok" if v <= 0 else "VIOLATED"
-        print(f"{k:>12} = {v:+.6g} {prob.units[k]}  ({explain[k]} <= 0: {state})")
-    print(f"{'feasible':>12} = {'yes' if feasible else 'no'}")
-    print(f"{'comfort':>12} = {', '.join(labels)} (ISO 2631-1 Annex C, from AW_seat)")
-    return 0
-
-
-def _print_design(names, x) -> None:
-    from qcar_gym.model.params import DESIGN_UNITS
-
-    for name, v, unit in zip(names, x, DESIGN_UNITS):
+    print(prob.describe())
+    for name, v, unit in zip(prob.design_names, x, prob.design_units):
         print(f"{name:>12} = {v:g} {unit}")
+    for k, v in m.items():
+        print(f"{k:>12} = {v:.8g} {prob.units[k]}")
+    for k, v in g.items():
+        meaning = prob.descriptions.get(k, k)
+        print(f"{k:>12} = {v:+.6g} {prob.units[k]}  ({meaning} <= 0: {'ok' if v <= 0 else 'VIOLATED'})")
+    if g:
+        print(f"{'feasible':>12} = {'yes' if all(v <= 0 for v in g.values()) else 'no'}")
+    for k, v in facts.items():
+        shown = ", ".join(v) if isinstance(v, (list, tuple)) else v
+        print(f"{k:>12} = {shown}" + (f" ({prob.descriptions[k]})" if k in prob.descriptions else ""))
+    return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -134,7 +119,7 @@ def _cmd_ride(args: argparse.Namespace) -> int:
     best = prob.reference("AW_seat")
     labels = ", ".join(prob.comfort(best.x)[0])
     print(f"constrained AW_seat optimum: {best.fun:.6g} m/s^2 ({labels}) at "
-          + ", ".join(f"{n}={v:.6g}" for n, v in zip(prob.names, best.x)))
+          + ", ".join(f"{n}={v:.6g}" for n, v in zip(prob.design_names, best.x)))
     print(f"wrote {len(paths)} files to {args.out}:")
     for p in paths:
         print(f"  {p}")
@@ -144,16 +129,17 @@ def _cmd_ride(args: argparse.Namespace) -> int:
 def _cmd_reference(args: argparse.Namespace) -> int:
     import pathlib
 
-    from qcar_gym.problems.paper.problem import _CACHE_FILE, write_reference_cache
+    from qcar_gym.problems.store import REFERENCES_FILE, write_references
     from qcar_gym.utils.fileio import package_data_path
 
-    package_cache = package_data_path(_CACHE_FILE).resolve()
+    package_cache = package_data_path(REFERENCES_FILE).resolve()
     target = package_cache if args.write is None else pathlib.Path(args.write).resolve()
     if target == package_cache and not args.force_package_cache:
         raise ValueError(
-            f"--write: refusing to overwrite the package's reference cache {package_cache} (every install's "
+            f"--write: refusing to overwrite the package's shipped references {package_cache} (every install's "
             "reference optima); give --write PATH for a copy elsewhere, or --force-package-cache to replace it")
-    path = write_reference_cache(target)
+    prob = problem_from_args(args)
+    path = write_references(prob, target, progress=lambda line: print(line, file=sys.stderr))
     print(f"wrote {path}")
     return 0
 
@@ -163,15 +149,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("evaluate", help="every metric of one design, with units (paper: step road; ride: "
-                                        "random road, constraint margins and comfort label)")
-    for name, unit in (("k_c", "N/m"), ("c_c", "N s/m"), ("k_s", "N/m"), ("c_s", "N s/m")):
-        p.add_argument(name, type=float, help=f"{name} [{unit}]")
-    p.add_argument("--problem", choices=("paper", "ride"), default="paper",
-                   help="paper (default: step road, J_mixed) or ride (ISO 8608 road, ISO 2631-1 comfort)")
-    p.add_argument("--road-class", default=None, help="ride: ISO 8608 road class A-H (default C)")
-    p.add_argument("--speed", type=float, default=None, help="ride: driving speed [m/s] (default 25)")
-    p.add_argument("--s-max", type=float, default=None, help="ride: suspension working space [m] (default 0.035)")
+    p = sub.add_parser("evaluate", help="every metric of one design, with units (and its constraint margins)",
+                       description="Evaluate one design of a registered problem: every metric with its unit, each "
+                                   "constraint value (<= 0 feasible) and what the problem says of the design.")
+    p.add_argument("x", type=float, nargs="+", metavar="X",
+                   help="the design, in the problem's order and units (quarter-car problems: K_C [N/m] C_C [N s/m] "
+                        "K_S [N/m] C_S [N s/m])")
+    p.add_argument("--problem", default="paper", help="a registered problem (default paper; also ride, robust)")
+    p.add_argument("--road-class", default=None, help="shorthand for --set road_class=... (ride: ISO 8608 A-H)")
+    p.add_argument("--speed", type=float, default=None, help="shorthand for --set speed=... (ride: [m/s])")
+    p.add_argument("--s-max", type=float, default=None, help="shorthand for --set s_max=... (ride: [m])")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="a keyword of the problem (repeatable; VALUE is JSON when it parses, e.g. m=80)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -188,14 +177,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the random designs and the sampled road (0)")
     p.set_defaults(func=_cmd_ride)
 
-    p = sub.add_parser("reference", help="recompute the paper preset's ideal point and reference optima",
-                       description="Recompute the paper preset's reference optima (minutes) and write them as a "
-                                   "reference cache file.")
+    p = sub.add_parser("reference", help="recompute a problem's shipped reference optima",
+                       description="Solve every objective of a problem (default: the paper preset) afresh and "
+                                   "write them into a reference file, by problem fingerprint (about 3 s for the "
+                                   "paper preset).")
+    p.add_argument("--problem", default="paper", help="a registered problem (default paper)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a keyword of the problem (repeatable)")
     p.add_argument("--write", default=None, metavar="PATH",
-                   help="cache file to write (default: the package's own, which needs --force-package-cache)")
+                   help="reference file to write or update (default: the package's own, which needs "
+                        "--force-package-cache)")
     p.add_argument("--force-package-cache", action="store_true",
-                   help="allow replacing the reference cache installed with the package")
-    p.set_defaults(func=_cmd_reference)
+                   help="allow replacing the references shipped with the package")
+    p.set_defaults(func=_cmd_reference, road_class=None, speed=None, s_max=None)
 
     # negative numbers are values of qcar evaluate's design arguments (see _NEGATIVE_NUMBER)
     sub.choices["evaluate"]._negative_number_matcher = _NEGATIVE_NUMBER
@@ -205,20 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
     from experiments import cli as experiments_cli
 
     experiments_cli.register(sub)
-    from experiments import dataset_cli
-
-    dataset_cli.register(sub)
     from qcar_gym.reports import robust as robust_report
 
     robust_report.register(sub)
     return parser
-
-
-def io_error_message(exc: OSError) -> str:
-    """An ``OSError`` as one line that names the path (``filename``) it concerns."""
-    paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
-    reason = exc.strerror or str(exc)
-    return f"{paths}: {reason}" if paths else reason
 
 
 def main(argv: list[str] | None = None) -> int:

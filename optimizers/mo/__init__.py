@@ -45,6 +45,32 @@ _METHODS = {
 }
 
 
+#: Optional packages each method imports (an extra of the package: ``mo``).
+_REQUIRES = {"random": (), "nsga2": ("pymoo",), "comocma": ("comocma",), "weighted": ()}
+
+
+def required_modules(name: str) -> tuple[str, ...]:
+    """The optional packages method ``name`` imports when it runs."""
+    if name not in _METHODS:
+        raise ValueError(f"unknown multi-objective method {name!r}; available: {list(available_mo())}")
+    return _REQUIRES[name]
+
+
+def check_options(name: str, options: dict):
+    """The method's options dataclass built from ``options`` (``ValueError`` for an unknown method, an unknown
+    option or a bad value, naming it)."""
+    if name not in _METHODS:
+        raise ValueError(f"unknown multi-objective method {name!r}; available: {list(available_mo())}")
+    opt_cls = _METHODS[name][0]
+    allowed = [f.name for f in dataclasses.fields(opt_cls)]
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown option(s) {unknown} for method {name!r}; allowed: {allowed}")
+    if "reference_point" in options and options["reference_point"] is not None:
+        options = {**options, "reference_point": tuple(options["reference_point"])}
+    return opt_cls(**options)
+
+
 def available_mo() -> tuple[str, ...]:
     """Names of the multi-objective methods."""
     return tuple(sorted(_METHODS))
@@ -81,16 +107,8 @@ def minimize_mo(name: str, F: Callable[[np.ndarray], np.ndarray], bounds, *, bud
     MOResult
         ``X, F`` (non-dominated feasible set), ``history`` (``X, F, violation``), ``nfev``, ``message``.
     """
-    if name not in _METHODS:
-        raise ValueError(f"unknown multi-objective method {name!r}; available: {list(available_mo())}")
-    opt_cls, run, constrained = _METHODS[name]
-    allowed = [f.name for f in dataclasses.fields(opt_cls)]
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown option(s) {unknown} for method {name!r}; allowed: {allowed}")
-    if "reference_point" in options and options["reference_point"] is not None:
-        options = {**options, "reference_point": tuple(options["reference_point"])}
-    opts = opt_cls(**options)
+    opts = check_options(name, options)
+    _, run, constrained = _METHODS[name]
     box = as_bounds(bounds)
     if not callable(F):
         raise ValueError(f"F={F!r} is not callable; allowed: a function (n, d) -> (n, k)")
@@ -116,4 +134,4 @@ def minimize_mo(name: str, F: Callable[[np.ndarray], np.ndarray], bounds, *, bud
                     name=name, seed=seed)
 
 
-__all__ = ["MOHistory", "MOResult", "available_mo", "constrained_mo", "minimize_mo"]
+__all__ = ["MOHistory", "MOResult", "available_mo", "check_options", "constrained_mo", "minimize_mo", "required_modules"]

@@ -27,6 +27,9 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 
+from qcar_gym.utils import extras
+from qcar_gym.utils.extras import MissingExtraError
+
 from ..base import Optimizer
 
 #: Entry-point group under which third-party packages register methods.
@@ -38,18 +41,10 @@ PEER_PREFIXES: dict[str, str] = {"nevergrad": "nevergrad_adapter", "optuna": "op
 _CACHE: dict[str, type[Optimizer]] = {}
 
 
-class MissingExtraError(ImportError):
-    """A peer's library is not installed; the message names the extra that installs it."""
-
-
 def require(module: str, extra: str = "peers", what: str | None = None):
-    """Import ``module`` or raise :class:`MissingExtraError` naming ``pip install "qcar-gym[<extra>]"``."""
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise MissingExtraError(
-            f"{what or module} needs the package {module.split('.')[0]!r}, which is not installed ({exc}); "
-            f'install the extra: pip install "qcar-gym[{extra}]"') from exc
+    """Import ``module`` or raise :class:`qcar_gym.utils.extras.MissingExtraError` (the package's one error for a
+    missing extra) naming ``pip install "qcar-gym[<extra>]"``."""
+    return extras.require(module, what or f"the {module.split('.')[0]} peer optimisers")
 
 
 def entry_point_names() -> tuple[str, ...]:

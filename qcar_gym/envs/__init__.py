@@ -1,47 +1,47 @@
-"""Gymnasium environments of qcar-gym; the ONE place where their ids are registered.
+"""Gymnasium environments of qcar-gym; the ONE place where their ids are registered (lazy ``"module:Class"``
+entry points: registering imports no env module).
 
-Importing :mod:`qcar_gym` registers:
-
-* ``qcar_gym/SeatSuspension-v0`` -- :class:`~qcar_gym.envs.seat_suspension.SeatSuspensionEnv`, with the batched
-  :class:`~qcar_gym.envs.seat_suspension_vector.SeatSuspensionVectorEnv` as its ``vector_entry_point``.
-* ``qcar_gym/SeatSuspensionContext-v0`` -- :class:`~qcar_gym.envs.seat_suspension_context.SeatSuspensionContextEnv`
-  (a condition per episode), with :class:`~qcar_gym.envs.seat_suspension_context_vector.SeatSuspensionContextVectorEnv`
-  as its ``vector_entry_point``.
-* ``qcar_gym/SeatSuspensionMO-v0`` -- :class:`~qcar_gym.envs.seat_suspension_mo.SeatSuspensionMOEnv`, vector reward.
+* ``qcar_gym/SeatSuspension-v0`` -- :class:`~qcar_gym.envs.design.SeatSuspensionEnv` (one design decision per
+  episode on any registered problem), with :class:`~qcar_gym.envs.design.SeatSuspensionVectorEnv` as its
+  ``vector_entry_point``.
+* ``qcar_gym/SeatSuspensionContext-v0`` -- :class:`~qcar_gym.envs.contextual.SeatSuspensionContextEnv` (a condition
+  per episode), with :class:`~qcar_gym.envs.contextual.SeatSuspensionContextVectorEnv`.
+* ``qcar_gym/SeatSuspensionMO-v0`` -- :class:`~qcar_gym.envs.mo.SeatSuspensionMOEnv`, vector reward.
 
 ``gymnasium.make("qcar_gym:qcar_gym/SeatSuspension-v0")`` imports the package first, so it needs no prior import.
-The stable-baselines3 adapter lives in :mod:`qcar_gym.envs.sb3` (imported on demand: it pulls in torch).
+The stable-baselines3 adapters live in :mod:`qcar_gym.envs.sb3` (imported on demand: it pulls in torch).
 """
 
 from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from qcar_gym.envs.seat_suspension import SeatSuspensionEnv
-from qcar_gym.envs.seat_suspension_context import SeatSuspensionContextEnv
-from qcar_gym.envs.seat_suspension_context_vector import SeatSuspensionContextVectorEnv
-from qcar_gym.envs.seat_suspension_vector import SeatSuspensionVectorEnv
-from qcar_gym.envs.spaces import action_to_design, design_to_action
-
+#: ``id -> (entry_point, vector_entry_point or None)`` of every env of this package.
+ENV_SPECS: dict[str, tuple[str, str | None]] = {
+    "qcar_gym/SeatSuspension-v0": ("qcar_gym.envs.design:SeatSuspensionEnv",
+                                   "qcar_gym.envs.design:SeatSuspensionVectorEnv"),
+    "qcar_gym/SeatSuspensionContext-v0": ("qcar_gym.envs.contextual:SeatSuspensionContextEnv",
+                                          "qcar_gym.envs.contextual:SeatSuspensionContextVectorEnv"),
+    "qcar_gym/SeatSuspensionMO-v0": ("qcar_gym.envs.mo:SeatSuspensionMOEnv", None),
+}
 #: Ids registered by this package.
-ENV_IDS: tuple[str, ...] = ("qcar_gym/SeatSuspension-v0", "qcar_gym/SeatSuspensionContext-v0",
-                          "qcar_gym/SeatSuspensionMO-v0")
+ENV_IDS: tuple[str, ...] = tuple(ENV_SPECS)
 
-if ENV_IDS[0] not in registry:
-    register(
-        id=ENV_IDS[0],
-        entry_point="qcar_gym.envs.seat_suspension:SeatSuspensionEnv",
-        vector_entry_point="qcar_gym.envs.seat_suspension_vector:SeatSuspensionVectorEnv",
-    )
-if ENV_IDS[2] not in registry:  # vector reward, MO-Gymnasium convention (reward_space)
-    register(id=ENV_IDS[2], entry_point="qcar_gym.envs.seat_suspension_mo:SeatSuspensionMOEnv")
+for _id, (_entry, _vector) in ENV_SPECS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, **({"vector_entry_point": _vector} if _vector else {}))
 
-if ENV_IDS[1] not in registry:
-    register(
-        id=ENV_IDS[1],
-        entry_point="qcar_gym.envs.seat_suspension_context:SeatSuspensionContextEnv",
-        vector_entry_point="qcar_gym.envs.seat_suspension_context_vector:SeatSuspensionContextVectorEnv",
-    )
 
-__all__ = ["ENV_IDS", "SeatSuspensionContextEnv", "SeatSuspensionContextVectorEnv", "SeatSuspensionEnv",
-           "SeatSuspensionVectorEnv", "action_to_design", "design_to_action"]
+def __getattr__(name: str):
+    lazy = {"SeatSuspensionEnv": "design", "SeatSuspensionVectorEnv": "design",
+            "SeatSuspensionContextEnv": "contextual", "SeatSuspensionContextVectorEnv": "contextual",
+            "SeatSuspensionMOEnv": "mo", "action_to_design": "spaces", "design_to_action": "spaces"}
+    if name not in lazy:
+        raise AttributeError(f"module 'qcar_gym.envs' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(f"qcar_gym.envs.{lazy[name]}"), name)
+
+
+__all__ = ["ENV_IDS", "ENV_SPECS", "SeatSuspensionContextEnv", "SeatSuspensionContextVectorEnv", "SeatSuspensionEnv",
+           "SeatSuspensionMOEnv", "SeatSuspensionVectorEnv", "action_to_design", "design_to_action"]

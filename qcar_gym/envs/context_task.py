@@ -12,8 +12,9 @@ condition distribution, constraint penalty, regret) and knows how to
   reference solver (memoised).
 
 The action map is the package's one (:func:`qcar_gym.envs.spaces.action_to_design`) and the reward is that of
-``SeatSuspension-v0`` at the episode's condition: ``-f`` for the paper problem (``J_mixed`` with the ideal point
-OF THAT CONDITION), ``-(f + penalty * total violation)`` for the ride problem.
+``SeatSuspension-v0`` at the episode's condition: ``-(f + penalty * total violation)`` (``-f`` on a box-bounded
+problem; the paper problem's ``J_mixed`` uses the ideal point OF THAT CONDITION). Every problem with a condition
+space enters through the Problem contract.
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from qcar_gym.problems.conditions import ConditionSpace, condition_space, reference_for
-from qcar_gym.problems.datasets import dataset_penalty, shipped_dataset
-from qcar_gym.problems.registry import make_problem
-from qcar_gym.envs.design_task import Outcome, info_row
 from qcar_gym.envs.spaces import action_to_design
+from qcar_gym.envs.task import Outcome, check_penalty, default_info_metrics, info_row
+from qcar_gym.problems.conditions import ConditionSpace
+from qcar_gym.problems.datasets import dataset_penalty
+from qcar_gym.problems.registry import make_problem
+from qcar_gym.problems.store import shipped_dataset
 
 class ContextTask:
     """Configuration and batched evaluation of the contextual design episode.
@@ -34,7 +36,7 @@ class ContextTask:
     Parameters
     ----------
     problem : str
-        ``"ride"`` (default) or ``"paper"``: a registered problem with conditions (:func:`qcar_gym.condition_space`).
+        A registered problem with a condition space: ``"ride"`` (default), ``"paper"``, or one of yours.
     objective : str, optional
         The objective (default: the problem's default, ``"AW_seat"`` / ``"mixed"``).
     condition_distribution : ConditionSpace or callable, optional
@@ -46,54 +48,39 @@ class ContextTask:
         Put ``regret = f - f*(condition)`` in the step info (``f`` what the reward is minus; ``nan`` where the
         condition has no feasible design) and ``"optimum"`` (``f*``).
     penalty : float, optional
-        Ride only: weight of the total violation in the reward. Default :meth:`default_penalty`.
+        Constrained problems only: weight of the total violation in the reward. Default :meth:`default_penalty`.
+    info_metrics : sequence of str, optional
+        Metrics reported in the step info (default: every metric except the problem's ``costly_metrics`` --
+        the paper's ``J_mixed``, which needs each condition's ideal point -- unless one is the objective).
     **problem_kwargs
         The problem's other keywords (e.g. ``s_max=0.05``); the conditions themselves come per episode.
     """
 
     def __init__(self, problem: str = "ride", objective: str | None = None, *, condition_distribution=None,
-                 regret_info: bool = False, penalty: float | None = None, **problem_kwargs):
+                 regret_info: bool = False, penalty: float | None = None, info_metrics=None, **problem_kwargs):
         if not isinstance(problem, str):
             raise ValueError(f"problem must be a problem name string, got {problem!r}")
-        self.space: ConditionSpace = condition_space(problem)
+        self.problem_name = problem
+        self.problem_kwargs = dict(problem_kwargs)
+        self.base = make_problem(problem, **self.problem_kwargs)
+        if self.base.condition_space is None:
+            raise ValueError(f"problem {problem!r} has no conditions: the contextual env needs a problem with a "
+                             "condition space")
+        self.space: ConditionSpace = self.base.condition_space
         given = sorted(set(problem_kwargs) & set(self.space.names))
         if given:
             raise ValueError(f"{given} are the env's conditions (drawn per episode or passed in reset options), "
                              f"not keywords; restrict them with condition_distribution=")
-        self.problem_name = problem
-        self.problem_kwargs = dict(problem_kwargs)
-        self.base = make_problem(problem, **self.problem_kwargs)
-        key = self.base.objective_names[0] if objective is None else objective
-        if problem == "paper":
-            from qcar_gym.problems.paper.problem import objective_key
-
-            key = objective_key(key)
-        elif key not in self.base.objective_names:
-            raise ValueError(f"unknown objective {key!r} for problem {problem!r}; available: "
-                             f"{list(self.base.objective_names)}")
-        self.objective = key
-        self.metric = "J_mixed" if key == "mixed" else key
+        self.objective = self.base.canonical(objective)
+        self.metric = self.base.metric_of(self.objective)
+        self.info_metrics = default_info_metrics(self.base, self.metric, info_metrics)
         if not isinstance(regret_info, (bool, np.bool_)):
             raise ValueError(f"regret_info must be True or False, got {regret_info!r}")
         self.regret_info = bool(regret_info)
         self._draw = self._distribution(condition_distribution)
         self.constrained = bool(self.base.constraint_names)
-        if not self.constrained:
-            if penalty is not None:
-                raise ValueError(f"penalty applies to constrained problems only ({problem!r} has no constraints), "
-                                 f"got penalty={penalty!r}")
-            self.penalty = 0.0
-        elif penalty is None:
-            self.penalty = self.default_penalty()
-        else:
-            bad = isinstance(penalty, (bool, np.bool_, str, bytes))
-            try:
-                p = float(penalty)
-            except (TypeError, ValueError):
-                bad = True
-            if bad or not np.isfinite(p) or p < 0:
-                raise ValueError(f"penalty must be a finite number >= 0, got {penalty!r}")
-            self.penalty = p
+        p = check_penalty(penalty, self.constrained)
+        self.penalty = p if p is not None else (self.default_penalty() if self.constrained else 0.0)
         self.observation_space = self.space.gym_space
         self.bounds = self.base.bounds
         self._optima: dict[tuple, float] = {}
@@ -140,15 +127,13 @@ class ContextTask:
         """
         X = action_to_design(actions, self.bounds, batched=batched).reshape(-1, len(self.bounds))
         cols = _columns(conditions, self.space.names)
-        # individual paper objectives skip J_mixed (it needs each condition's ideal point)
-        m = (self.base.evaluate if self.constrained or self.metric == "J_mixed" else self.base.metrics)(
-            X, conditions=cols)
-        info: dict = {"x": X, **{k: np.asarray(v, dtype=np.float64) for k, v in m.items()}}
+        names = (*dict.fromkeys((*self.info_metrics, self.metric)), *self.base.constraint_names)
+        m = self.base.values(X, cols, names)
+        info: dict = {"x": X, **{k: np.asarray(m[k], dtype=np.float64) for k in self.info_metrics}}
         f = np.asarray(m[self.metric], dtype=np.float64)
         if self.constrained:
-            g = self.base.constraints(X, conditions=cols)  # the same batch: served by the one pass above
-            violation = np.maximum(np.column_stack([g[k] for k in self.base.constraint_names]), 0.0).sum(axis=1)
-            info.update({k: np.asarray(v, dtype=np.float64) for k, v in g.items()})
+            violation = self.base.violation(X, conditions=cols)  # the same batch: served by the one pass above
+            info.update({k: np.asarray(m[k], dtype=np.float64) for k in self.base.constraint_names})
             info["violation"] = violation
             info["feasible"] = violation == 0.0
             f = f + self.penalty * violation
@@ -171,20 +156,7 @@ class ContextTask:
         return self._optima[key]
 
     def _solve_optimum(self, condition: dict[str, Any]) -> float:
-        prob = self.base.with_conditions(**condition)
-        row = _shipped_row(self.problem_name, prob.fingerprint())
-        if row is not None:
-            data, i = row
-            if data.card["objective"] == self.objective:
-                return float(data.columns["objective"][i]) if data.columns["feasible"][i] else float("nan")
-            if self.problem_name == "paper" and f"ideal_{self.objective}" in data.columns:
-                return float(data.columns[f"ideal_{self.objective}"][i])
-        try:
-            return float(reference_for(self.problem_name, condition, self.objective, **self.problem_kwargs).fun)
-        except ValueError as err:
-            if "no feasible design" in str(err):
-                return float("nan")
-            raise
+        return self.base.with_conditions(**condition).optimum(self.objective)
 
     def default_penalty(self) -> float:
         """Default penalty on a constrained problem: the project's one exact-penalty rule
@@ -195,8 +167,8 @@ class ContextTask:
         infeasible grid design scores better than the constrained optimum at any grid condition; the factor
         covers designs and conditions between grid points. Needs the shipped dataset of this objective and
         problem keywords; otherwise pass ``penalty=``."""
-        data = shipped_dataset(self.problem_name)
-        if data is None or data.card["objective"] != self.objective \
+        data = shipped_dataset(self.problem_name, self.objective)
+        if data is None \
                 or data.card.get("problem_kwargs", {}) != self.problem_kwargs:
             covers = None if data is None else (f"objective {data.card['objective']!r} with problem keywords "
                                                 f"{data.card.get('problem_kwargs', {})}")
@@ -204,14 +176,6 @@ class ContextTask:
                              f"with problem keywords {self.problem_kwargs} (the shipped dataset covers {covers}): "
                              f"pass penalty=")
         return dataset_penalty(data)
-
-
-def _shipped_row(problem: str, fingerprint: str):
-    data = shipped_dataset(problem)
-    if data is None:
-        return None
-    idx = np.flatnonzero(data.columns["fingerprint"] == fingerprint)
-    return (data, int(idx[0])) if idx.size else None
 
 
 def _columns(conditions: list[dict[str, Any]], names) -> dict[str, np.ndarray]:

@@ -1,4 +1,4 @@
-"""stable-baselines3 adapter: N one-step design episodes per ``step``, evaluated in ONE batched objective call.
+"""stable-baselines3 adapters: N one-step design episodes per ``step``, evaluated in ONE batched call of the problem.
 
 Needs the ``rl`` extra (``pip install "qcar-gym[rl]"``); importing this module without stable-baselines3
 raises :class:`~qcar_gym.utils.extras.MissingExtraError` saying so.
@@ -16,6 +16,13 @@ package's action map (:func:`qcar_gym.envs.spaces.action_to_design`):
 >>> obs, rewards, dones, infos = venv.step(venv.action_space.sample()[None].repeat(4, axis=0))
 >>> dones.tolist(), sorted(infos[0])
 ([True, True, True, True], ['TimeLimit.truncated', 'f', 'terminal_observation', 'x'])
+
+:class:`ContextDesignVecEnv` is the contextual env's (each episode at its own condition, one per-row call):
+
+>>> from qcar_gym.envs.sb3 import ContextDesignVecEnv
+>>> venv = ContextDesignVecEnv(num_envs=4, seed=0, penalty=250.0)
+>>> venv.reset().shape
+(4, 3)
 """
 
 from __future__ import annotations
@@ -33,8 +40,7 @@ _vec_env = require("stable_baselines3.common.vec_env", "qcar_gym.envs.sb3 (the s
 VecEnv = _vec_env.VecEnv
 VecEnvIndices = _vec_env.base_vec_env.VecEnvIndices
 
-from qcar_gym.problems.paper.problem import Problem, objective_key  # noqa: E402
-from qcar_gym.envs.context import context_observation  # noqa: E402
+from qcar_gym.envs.context_task import ContextTask, context_info_row  # noqa: E402
 from qcar_gym.envs.spaces import action_space, action_to_design, check_bounds  # noqa: E402
 from qcar_gym.envs.vector_autoreset import check_num_envs  # noqa: E402
 
@@ -120,12 +126,18 @@ class DesignVecEnv(SharedEvaluatorVecEnv):
         self.closed = False
 
     @classmethod
-    def from_problem(cls, prob: Problem, objective: str = "mixed", num_envs: int = 1, *,
+    def from_problem(cls, prob, objective: str | None = None, num_envs: int = 1, *, penalty: float | None = None,
                      seed: int | None = None) -> DesignVecEnv:
-        """Adapter for a :class:`~qcar_gym.problems.paper.problem.Problem`: ``f = prob.objective(objective)``, its box and
-        its normalised context (:func:`~qcar_gym.envs.context.context_observation`) as observation."""
-        return cls(prob.objective(objective_key(objective)), prob.bounds, num_envs,
-                   observation=context_observation(prob), seed=seed)
+        """Adapter for a problem (:class:`~qcar_gym.problems.base.Problem`): ``f = objective + penalty *
+        violation`` (the design env's reward; ``penalty`` default the problem's ``default_penalty``, 0 without
+        constraints), its box and its :meth:`~qcar_gym.problems.base.Problem.observation`."""
+        from qcar_gym.envs.task import PenalisedObjective, check_penalty
+
+        key = prob.canonical(objective)
+        p = check_penalty(penalty, bool(prob.constraint_names))
+        p = p if p is not None else prob.default_penalty(key)
+        return cls(PenalisedObjective(prob, prob.metric_of(key), p), prob.bounds, num_envs,
+                   observation=prob.observation(), seed=seed)
 
     # VecEnv API -----------------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
@@ -157,26 +169,97 @@ class DesignVecEnv(SharedEvaluatorVecEnv):
 
 def make_sb3_vec_env(env_id: str = "qcar_gym/SeatSuspension-v0", num_envs: int = 1, *, seed: int | None = None,
                      **env_kwargs) -> DesignVecEnv:
-    """:class:`DesignVecEnv` for a registered design env built with ``env_kwargs`` (its problem and objective).
+    """:class:`DesignVecEnv` for a registered design env built with ``env_kwargs`` (its problem and objective; the
+    reward is the env's, ``-(f + penalty * violation)``).
 
-    Raises ``ValueError`` for an env that is not a qcar-gym design env, or that draws a random road per episode
-    (pass ``road_kwargs={"seed": s}`` to fix an ISO 8608 road).
+    Raises ``ValueError`` for an env that is not a qcar-gym design env, or whose problem draws a random instance
+    per episode (pass ``road_kwargs={"seed": s}`` to fix an ISO 8608 road).
     """
-    from qcar_gym.envs.seat_suspension import SeatSuspensionEnv
+    from qcar_gym.envs.design import SeatSuspensionEnv
 
     env = gym.make(env_id, **env_kwargs)
     base = env.unwrapped
     env.close()
     if not isinstance(base, SeatSuspensionEnv):
         raise ValueError(f"env_id must name a qcar-gym design env, got {env_id!r} ({type(base).__name__})")
-    if base.task.draws_road:
-        raise ValueError("the SB3 adapter needs a fixed problem, but this env draws a random ISO 8608 road per "
-                         "episode; pass road_kwargs={'seed': s} to fix the road")
     task = base.task
-    if task.penalised:  # ride, robust: reward -(f + penalty * violation), the task's own function
-        return DesignVecEnv(task.objective_function(task.problem_for(None)), task.bounds, num_envs,
-                            observation=task.observation, seed=seed)
-    return DesignVecEnv.from_problem(task.problem_for(None), task.objective, num_envs, seed=seed)
+    if task.draws_instances:
+        raise ValueError("the SB3 adapter needs a fixed problem, but this env draws a random problem instance "
+                         "(a random ISO 8608 road) per episode; pass road_kwargs={'seed': s} to fix the road")
+    return DesignVecEnv(task.objective_function(), task.bounds, num_envs, observation=task.observation, seed=seed)
 
 
-__all__ = ["DesignVecEnv", "SharedEvaluatorVecEnv", "make_sb3_vec_env"]
+class ContextDesignVecEnv(SharedEvaluatorVecEnv):
+    """SB3 ``VecEnv`` of ``num_envs`` contextual one-step episodes (observation: the normalised condition).
+
+    Parameters
+    ----------
+    num_envs : int
+        Parallel episodes per step (>= 1).
+    seed : int, optional
+        Sub-env ``i`` draws its conditions from ``numpy.random.default_rng(seed + i)`` (reseeded at a reset after
+        :meth:`seed`, like SB3's own VecEnvs); the action sampler is seeded with ``seed``.
+    problem, objective, condition_distribution, regret_info, penalty, info_metrics, **problem_kwargs
+        As :class:`~qcar_gym.envs.context_task.ContextTask`.
+
+    Notes
+    -----
+    ``step`` evaluates every action at its sub-env's condition in one call, returns ``rewards`` (float32; the
+    contextual env's reward), ``dones`` all True, the NEXT episodes' observations (every episode is one step, so
+    each step resets all sub-envs, drawing new conditions), and per sub-env the contextual env's step info plus
+    ``"terminal_observation"`` (the finished episode's condition) and ``"TimeLimit.truncated": False``.
+    """
+
+    def __init__(self, num_envs: int = 1, problem: str = "ride", objective: str | None = None, *,
+                 seed: int | None = None, condition_distribution=None, regret_info: bool = False,
+                 penalty: float | None = None, info_metrics=None, **problem_kwargs):
+        check_num_envs(num_envs)
+        if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        self.task = ContextTask(problem, objective, condition_distribution=condition_distribution,
+                                regret_info=regret_info, penalty=penalty, info_metrics=info_metrics, **problem_kwargs)
+        super().__init__(int(num_envs), self.task.observation_space, action_space(len(self.task.bounds)))
+        self.action_space.seed(seed)
+        base = seed if seed is not None else int(np.random.SeedSequence().entropy % (2**32))
+        self._rngs = [np.random.default_rng(base + i) for i in range(self.num_envs)]
+        self._conditions: list[dict[str, Any]] = []
+        self._actions: np.ndarray | None = None
+        self.closed = False
+
+    def _draw_all(self) -> None:
+        self._conditions = [self.task.draw(rng) for rng in self._rngs]
+
+    def reset(self) -> np.ndarray:
+        """Draw a condition per sub-env; observations ``(num_envs, k)``."""
+        if self._seeds[0] is not None:
+            self.action_space.seed(self._seeds[0])
+            self._rngs = [np.random.default_rng(s) for s in self._seeds]
+        self._reset_seeds()
+        self._reset_options()
+        self._draw_all()
+        self.reset_infos = [{"conditions": dict(c)} for c in self._conditions]
+        return self.task.observe(self._conditions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise ValueError("step_wait() called without step_async(actions)")
+        if not self._conditions:
+            raise ValueError("reset() before step()")
+        actions, self._actions = np.asarray(self._actions), None
+        if actions.shape != (self.num_envs, len(self.task.bounds)):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {len(self.task.bounds)}), got {actions.shape}")
+        out = self.task.outcome(actions, self._conditions)
+        terminal = self.task.observe(self._conditions)
+        infos = []
+        for i in range(self.num_envs):
+            row = context_info_row(out.info, i)
+            row["terminal_observation"] = terminal[i]
+            row["TimeLimit.truncated"] = False
+            infos.append(row)
+        self._draw_all()
+        self.reset_infos = [{"conditions": dict(c)} for c in self._conditions]
+        return (self.task.observe(self._conditions), out.rewards.astype(np.float32),
+                np.ones(self.num_envs, dtype=np.bool_), infos)
+
+
+__all__ = ["ContextDesignVecEnv", "DesignVecEnv", "SharedEvaluatorVecEnv", "make_sb3_vec_env"]

@@ -1,7 +1,8 @@
 """Operating conditions as first-class inputs: who drives, on which road, how fast.
 
 A design problem is solved for one condition (driver mass, road class, speed); a population study or an amortised
-design policy needs many. Each registered problem declares its conditions and their default ranges here:
+design policy needs many. Each problem declares its conditions as its ``condition_space`` attribute (a
+:class:`ConditionSpace`); the built-in ones:
 
 ========= ================================ ===========================================================
 problem   condition                        range
@@ -13,7 +14,7 @@ ride      ``road_class`` ISO 8608 class    ``A, B, C, D, E``
 ========= ================================ ===========================================================
 
 >>> import numpy as np, qcar_gym
->>> space = qcar_gym.condition_space("ride")
+>>> space = qcar_gym.make_problem("ride").condition_space
 >>> space.names
 ('m', 'speed', 'road_class')
 >>> c = space.sample(np.random.default_rng(0), 3)
@@ -26,8 +27,8 @@ ride problem road class and speed only scale the road-velocity density ``q`` (on
 conditions costs what a batch of one condition costs.
 
 Much of the ride condition space has NO feasible design in the paper's box: at class D and E no grid design
-meets the rattle-space constraint at any speed or mass, nor at class C near 35 m/s (see the README). Those
-conditions have no reference optimum: :func:`reference_for` raises ``ValueError`` there, and a narrower space
+meets the rattle-space constraint at any speed or mass, nor at class C near 35 m/s. Those conditions have no
+reference optimum (:class:`~qcar_gym.problems.store.NoFeasibleDesign`), and a narrower space
 (:meth:`ConditionSpace.restrict`) keeps a study on the feasible part.
 """
 
@@ -243,110 +244,8 @@ def _is_categorical(b) -> bool:
     return len(b) > 0 and all(isinstance(v, str) for v in b)
 
 
-_SPACES: dict[str, ConditionSpace] = {}
-
-
-def register_conditions(space: ConditionSpace) -> None:
-    """Declare the conditions of the problem ``space.problem`` (a new name, or the same space again)."""
-    if not isinstance(space, ConditionSpace):
-        raise ValueError(f"space must be a ConditionSpace, got {space!r}")
-    old = _SPACES.get(space.problem)
-    if old is not None and old != space:
-        raise ValueError(f"conditions of problem {space.problem!r} are already registered: {old!r}")
-    _SPACES[space.problem] = space
-
-
-def condition_space(name: str) -> ConditionSpace:
-    """The conditions (names, default ranges, Gymnasium space) of the registered problem ``name``."""
-    if name not in _SPACES:
-        raise ValueError(f"problem {name!r} declares no conditions; problems with conditions: {sorted(_SPACES)}")
-    return _SPACES[name]
-
-
 #: Driver mass range [kg] of every built-in problem (a 5th to 95th percentile adult population and beyond).
 MASS_RANGE: tuple[float, float] = (50.0, 110.0)
 
-register_conditions(ConditionSpace("paper", ("m",), (MASS_RANGE,), ("kg",)))
-register_conditions(ConditionSpace("ride", ("m", "speed", "road_class"),
-                                   (MASS_RANGE, (10.0, 35.0), ("A", "B", "C", "D", "E")), ("kg", "m/s", "")))
 
-
-def per_row(problem, conditions: dict | None, n: int) -> dict[str, np.ndarray] | None:
-    """The per-row conditions of a batch of ``n`` designs on ``problem``: ``None`` when ``conditions`` is ``None``
-    (the problem's own condition), else every condition of the problem as an ``(n,)`` array, the ones not given
-    taken from ``problem.conditions``. Values are checked against the problem's condition space."""
-    if conditions is None:
-        return None
-    space = condition_space(problem.problem_name)
-    c = space.check(conditions, n)
-    for name, value in problem.conditions.items():
-        if name not in c:
-            c[name] = np.full(n, value, dtype=str if isinstance(value, str) else float)
-    return c
-
-
-def reference_for(name: str, conditions: dict[str, Any], objective: str | None = None, **problem_kwargs):
-    """The reference optimum (``.x, .fun, .nfev``) of problem ``name`` at ONE condition.
-
-    ``conditions``: ``{condition: scalar}`` (a subset of :func:`condition_space` names; the rest keep the problem's
-    defaults), checked against the ranges. ``objective`` defaults to the problem's default (``"mixed"`` for paper,
-    ``"AW_seat"`` for ride). ``problem_kwargs`` are the problem's other keywords (e.g. ``s_max=0.05``). Solved by
-    the project's reference solver (constrained on the ride problem: the best FEASIBLE design) and memoised by
-    problem fingerprint in this process, like ``prob.reference``. Raises ``ValueError`` where the ride problem
-    has no feasible design at that condition.
-    """
-    from qcar_gym.problems.registry import make_problem
-
-    space = condition_space(name)
-    c = space.check(conditions, 1)
-    both = sorted(set(c) & set(problem_kwargs))
-    if both:
-        raise ValueError(f"{both} given both as conditions and as problem keywords")
-    prob = make_problem(name, **problem_kwargs, **space.row(c, 0))
-    key = objective if objective is not None else prob.objective_names[0]
-    shipped = _shipped_reference(prob, key)
-    if shipped is not None:
-        return shipped
-    try:
-        return prob.reference(key)
-    except ValueError as err:
-        if "no feasible design" in str(err):
-            raise ValueError(f"no feasible design of problem {name!r} at condition {space.row(c, 0)}: {err}") from None
-        raise
-
-
-_SHIPPED_RESULTS: dict[tuple[str, str], Any] = {}
-
-
-def _shipped_reference(prob, objective: str):
-    """The shipped dataset's row of this exact problem (same fingerprint: parameters, condition, solver version)
-    and objective as a ``ReferenceResult``, or ``None``; raises ``ValueError`` for a row with no feasible design."""
-    from qcar_gym.problems.datasets import shipped_dataset
-    from qcar_gym.references.solver import ReferenceResult
-
-    data = shipped_dataset(prob.problem_name)
-    if data is None:
-        return None
-    if prob.problem_name == "paper":
-        from qcar_gym.problems.paper.problem import objective_key
-
-        objective = objective_key(objective)
-    if data.card["objective"] != objective:
-        return None
-    fp = prob.fingerprint()
-    idx = np.flatnonzero(data.columns["fingerprint"] == fp)
-    if not idx.size:
-        return None
-    i = int(idx[0])
-    if not data.columns["feasible"][i]:
-        raise ValueError(f"no feasible design of problem {prob.problem_name!r} at condition {prob.conditions} "
-                         f"(shipped dataset)")
-    key = (fp, objective)
-    if key not in _SHIPPED_RESULTS:  # one object per entry, like the solver's memo
-        x = np.array([data.columns[k][i] for k in prob.names])
-        _SHIPPED_RESULTS[key] = ReferenceResult(x=x, fun=float(data.columns["objective"][i]),
-                                                nfev=int(data.columns["nfev"][i]))
-    return _SHIPPED_RESULTS[key]
-
-
-__all__ = ["MASS_RANGE", "ConditionSpace", "condition_space", "per_row", "reference_for", "register_conditions"]
+__all__ = ["MASS_RANGE", "ConditionSpace"]

@@ -132,12 +132,12 @@ def penalty_terms(problem, objective: str, best: float | None, *, grid: int = PE
 
 def _best_feasible(problem, objective: str) -> float | None:
     """``problem.reference(objective).fun``, or ``None`` where the problem has no feasible design."""
+    from qcar_gym.problems.store import NoFeasibleDesign
+
     try:
         return float(problem.reference(objective).fun)
-    except ValueError as err:
-        if "no feasible design" in str(err):
-            return None
-        raise
+    except NoFeasibleDesign:
+        return None
 
 
 _MEMO: dict[tuple, float] = {}

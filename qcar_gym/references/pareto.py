@@ -30,35 +30,21 @@ point's constraint and better in its objective (beyond a small relative toleranc
 the reference solver's optima. As for the reference optimum, a feasible basin narrower than a grid cell could in
 principle be missed.
 
-The fronts of the paper preset (HA-SD, HA-TD, CF-HA) and of the default ride problem (AW_seat-SD_rms, under its
-rattle and road-holding constraints) ship with the package (``data/fronts.json``);
-:func:`reference_front` returns a shipped front when its problem fingerprint matches, else computes it once per
-process (memoised by fingerprint, pair and settings). ``qcar front --problem paper --pair HA,SD --out F`` and
-:func:`write_front_cache` regenerate them.
+The fronts a problem declares (``front_pairs``: the paper preset's HA-SD, HA-TD, CF-HA, the default ride
+problem's AW_seat-SD_rms) ship with the package; :mod:`qcar_gym.problems.fronts` serves and regenerates them.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import json
-import pathlib
 from typing import Callable, Sequence
 
 import numpy as np
 
-from qcar_gym.utils.fileio import atomic_write_text, package_data_path, read_package_json
 from qcar_gym.references.solver import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
 
 #: Version of the front method; part of every cache key (bump when the method changes).
 FRONT_VERSION = 2
-#: The paper preset's pairs shipped in ``data/fronts.json``.
-PAPER_PAIRS: tuple[tuple[str, str], ...] = (("HA", "SD"), ("HA", "TD"), ("CF", "HA"))
-#: The default ride problem's pairs shipped there too (comfort against rattle space).
-RIDE_PAIRS: tuple[tuple[str, str], ...] = (("AW_seat", "SD_rms"),)
-#: Problem name (default scenario) -> its shipped pairs.
-SHIPPED_PAIRS: dict[str, tuple[tuple[str, str], ...]] = {"paper": PAPER_PAIRS, "ride": RIDE_PAIRS}
-_CACHE_FILE = "fronts.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -320,82 +306,4 @@ def epsilon_front(F: Callable[[np.ndarray], np.ndarray], bounds, *, pair: Sequen
     return Front(pair=(str(pair[0]), str(pair[1])), F=V[order], X=to_x(U[order]), nfev=nfev[0])
 
 
-# Cache ----------------------------------------------------------------------------------------------------------
-_SOLVED: dict[tuple, Front] = {}
-
-
-def _pair_key(pair: Sequence[str]) -> str:
-    return ",".join(pair)
-
-
-def _cache_key(prob, pair: Sequence[str], options: FrontOptions) -> str:
-    return (f"{prob.fingerprint()}|v{FRONT_VERSION}|{options.n_eps},{options.grid},{options.starts},"
-            f"{options.refine},{options.neighbours}")
-
-
-@functools.lru_cache(maxsize=1)
-def _load_cache() -> dict:
-    return read_package_json(_CACHE_FILE)
-
-
-def _check_pair(prob, pair) -> tuple[str, str]:
-    pair = tuple(pair.split(",")) if isinstance(pair, str) else tuple(pair)
-    if len(pair) != 2 or pair[0] == pair[1]:
-        raise ValueError(f"pair={pair!r}; allowed: two distinct objective names, e.g. ('HA', 'SD')")
-    prob.objectives(pair)  # validates the names
-    return pair
-
-
-def compute_front(prob, pair, *, options: FrontOptions = FrontOptions(), progress=None) -> Front:
-    """Compute the reference front of ``prob`` for ``pair`` now (no cache), subject to the problem's own
-    constraints when it has any (``prob.constraint_function()``, ``g <= 0`` feasible)."""
-    pair = _check_pair(prob, pair)
-    g = prob.constraint_function() if getattr(prob, "constraint_names", ()) else None
-    return epsilon_front(prob.objectives(pair), prob.bounds, pair=pair, constraints=g, options=options,
-                         progress=progress)
-
-
-def reference_front(prob, pair, *, options: FrontOptions = FrontOptions(), progress=None) -> Front:
-    """The reference front of ``prob`` for ``pair``: shipped (paper preset), memoised, or computed now."""
-    pair = _check_pair(prob, pair)
-    key = _cache_key(prob, pair, options)
-    shipped = _load_cache().get(key, {}).get(_pair_key(pair))
-    if shipped is not None:
-        return Front.from_json(shipped)
-    if (key, pair) not in _SOLVED:
-        _SOLVED[(key, pair)] = compute_front(prob, pair, options=options, progress=progress)
-    return _SOLVED[(key, pair)]
-
-
-def write_front_cache(path=None, problems=tuple(SHIPPED_PAIRS), options: FrontOptions = FrontOptions(),
-                      progress=print) -> str:
-    """Recompute the shipped fronts of ``problems`` (names of :data:`SHIPPED_PAIRS`, default scenarios) and write
-    them into the package's front file (or ``path``), keeping the entries of the problems not recomputed. A
-    recomputed problem's older entries go: those of its fingerprint (other options or front version) and those of
-    an earlier fingerprint of it (a changed solver version or preset), recognised by holding the same pairs."""
-    from qcar_gym.problems.registry import make_problem
-
-    unknown = sorted(set(problems) - set(SHIPPED_PAIRS))
-    if unknown:
-        raise ValueError(f"problems {unknown} have no shipped fronts; allowed: {list(SHIPPED_PAIRS)}")
-    path = pathlib.Path(path) if path is not None else package_data_path(_CACHE_FILE)
-    data = json.loads(path.read_text()) if path.is_file() else {}
-    for name in problems:
-        prob = make_problem(name)
-        entry = {}
-        for pair in SHIPPED_PAIRS[name]:
-            front = compute_front(prob, pair, options=options)
-            entry[_pair_key(pair)] = front.to_json()
-            if progress is not None:
-                progress(f"{name} {_pair_key(pair)}: {front.F.shape[0]} points, {front.nfev} evaluations")
-        stale = [k for k, v in data.items() if k.split("|")[0] == prob.fingerprint() or set(v) == set(entry)]
-        for k in stale:
-            del data[k]
-        data[_cache_key(prob, (), options)] = entry
-    atomic_write_text(path, json.dumps(data, indent=1) + "\n")
-    _load_cache.cache_clear()
-    return str(path)
-
-
-__all__ = ["FRONT_VERSION", "PAPER_PAIRS", "RIDE_PAIRS", "SHIPPED_PAIRS", "Front", "FrontOptions", "compute_front", "epsilon_front",
-           "nondominated_mask", "reference_front", "write_front_cache"]
+__all__ = ["FRONT_VERSION", "Front", "FrontOptions", "epsilon_front", "nondominated_mask"]

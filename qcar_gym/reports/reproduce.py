@@ -12,7 +12,7 @@ import numpy as np
 from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
 from qcar_gym.metrics.definitions import METRIC_UNITS, METRICS, force_frequency_response, to_db
 from qcar_gym.model.params import DESIGN_NAMES, DESIGN_UNITS
-from qcar_gym.problems.paper.problem import Problem, make_problem
+from qcar_gym.problems.paper.problem import PaperProblem as Problem, make_paper_problem as make_problem
 
 _DPI = 120  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
@@ -46,7 +46,7 @@ def table1(prob: Problem) -> list[dict]:
     m = prob.evaluate(X)
     rows = []
     for i, (label, _) in enumerate(TABLE1_ROWS):
-        row = {"objective": label, **dict(zip(prob.names, X[i].tolist()))}
+        row = {"objective": label, **dict(zip(prob.design_names, X[i].tolist()))}
         row.update({k: float(m[k][i]) for k in (*METRICS, "J_mixed")})
         rows.append({k: row[k] for k in ("objective", *TABLE1_COLUMNS)})
     return rows

@@ -16,7 +16,8 @@ import pathlib
 import numpy as np
 
 from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
-from qcar_gym.problems.robust.problem import MassDistribution, PriceOfRobustness, price_of_robustness
+from qcar_gym.problems.robust.price import PriceOfRobustness, price_of_robustness
+from qcar_gym.problems.robust.problem import MassDistribution
 
 _DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
@@ -66,12 +67,13 @@ def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
 
 
 def write_price_of_robustness(out: str | pathlib.Path, objective: str = "AW_seat", base: str = "ride",
-                              distribution: str | MassDistribution = "uniform", masses=None,
-                              **base_kwargs) -> dict[str, pathlib.Path]:
-    """Solve and write ``price.csv``, ``price.md``, ``price.png`` and ``price.json`` in ``out``."""
+                              distribution: str | MassDistribution = "uniform", masses=None, *,
+                              progress: bool = False, **base_kwargs) -> dict[str, pathlib.Path]:
+    """Solve and write ``price.csv``, ``price.md``, ``price.png`` and ``price.json`` in ``out`` (``progress``: a
+    bar over the reference solves on stderr)."""
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    p = price_of_robustness(objective, masses, base, distribution, **base_kwargs)
+    p = price_of_robustness(objective, masses, base, distribution, progress=progress, **base_kwargs)
     rows = p.to_rows()
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
@@ -92,16 +94,23 @@ def write_price_of_robustness(out: str | pathlib.Path, objective: str = "AW_seat
 def cmd_robust(args) -> int:
     kw = {k: v for k, v in (("road_class", args.road_class), ("speed", args.speed), ("s_max", args.s_max))
           if v is not None}
-    paths = write_price_of_robustness(args.out, args.objective, "ride", args.distribution, None, **kw)
+    paths = write_price_of_robustness(args.out, args.objective, "ride", args.distribution, None,
+                                      progress=not args.no_progress, **kw)
     print(paths["md"].read_text(), end="")
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
     return 0
 
 
+CLI_DESCRIPTION = ("The price of robustness on the ride problem: the seat designs that minimise the mean and the "
+                   "worst case of a ride metric over a driver-mass distribution, and the nominal design (optimal at "
+                   "the base mass), each evaluated at 7 masses against that mass's own constrained optimum. Writes "
+                   "price.csv, price.md, price.png and price.json into --out (about 10 reference solves: seconds).")
+
+
 def register(sub) -> None:
     """Add ``qcar robust`` to the subparsers."""
     p = sub.add_parser("robust", help="price of robustness: robust seat designs over driver masses vs each "
-                                      "mass's own optimum (table, figure)", description=__doc__)
+                                      "mass's own optimum (table, figure)", description=CLI_DESCRIPTION)
     p.add_argument("--out", default="robust_out", help="output folder (default robust_out)")
     p.add_argument("--objective", default="AW_seat", help="ride metric (default AW_seat)")
     p.add_argument("--distribution", default="uniform", choices=("uniform", "normal"),
@@ -109,6 +118,7 @@ def register(sub) -> None:
     p.add_argument("--road-class", default=None, help="ISO 8608 road class (default C)")
     p.add_argument("--speed", type=float, default=None, help="driving speed [m/s] (default 25)")
     p.add_argument("--s-max", type=float, default=None, help="suspension working space [m] (default 0.035)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_robust)
 
 

@@ -15,5 +15,14 @@ EXIT_TEMPFAIL = 75  # EX_TEMPFAIL: the output folder is locked by another live s
 EXIT_INTERRUPTED = 130  # 128 + SIGINT: Ctrl-C
 EXIT_TERMINATED = 143  # 128 + SIGTERM
 
+
+
+def io_error_message(exc: OSError) -> str:
+    """An ``OSError`` as one line that names the path (``filename``) it concerns."""
+    paths = " -> ".join(str(p) for p in (exc.filename, exc.filename2) if p is not None)
+    reason = exc.strerror or str(exc)
+    return f"{paths}: {reason}" if paths else reason
+
+
 __all__ = ["EXIT_INTERRUPTED", "EXIT_IOERR", "EXIT_OK", "EXIT_SOFTWARE", "EXIT_TEMPFAIL", "EXIT_TERMINATED",
-           "EXIT_UNAVAILABLE", "EXIT_USAGE"]
+           "EXIT_UNAVAILABLE", "EXIT_USAGE", "io_error_message"]

@@ -31,10 +31,25 @@ class MissingExtraError(ImportError):
     """An optional dependency is not installed; the message names the extra that installs it."""
 
 
+def extra_of(module: str) -> str:
+    """The extra that installs the top-level package of ``module`` (``"all"`` when none names it)."""
+    return EXTRA_OF.get(module.split(".")[0], "all")
+
+
 def missing_extra_message(module: str, needed_for: str) -> str:
-    extra = EXTRA_OF.get(module.split(".")[0], "all")
-    return (f"{needed_for} needs the optional package {module.split('.')[0]!r}, which is not installed: "
-            f'pip install "qcar-gym[{extra}]" (or "qcar-gym[all]")')
+    """``the optional package 'X', needed for <needed_for>, is not installed: pip install "qcar-gym[extra]"``."""
+    return (f"the optional package {module.split('.')[0]!r}, needed for {needed_for}, is not installed: "
+            f'pip install "qcar-gym[{extra_of(module)}]" (or "qcar-gym[all]")')
+
+
+def available(module: str) -> bool:
+    """Whether ``module`` can be imported (found on the path; nothing is imported)."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(module.split(".")[0]) is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def require(module: str, needed_for: str) -> ModuleType:
@@ -52,4 +67,4 @@ def require(module: str, needed_for: str) -> ModuleType:
         raise
 
 
-__all__ = ["EXTRA_OF", "MissingExtraError", "missing_extra_message", "require"]
+__all__ = ["EXTRA_OF", "MissingExtraError", "available", "extra_of", "missing_extra_message", "require"]

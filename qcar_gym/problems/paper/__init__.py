@@ -1,0 +1,1 @@
+"""The paper problem (its factory is registered as ``"paper"`` in :mod:`qcar_gym.problems.registry`)."""

@@ -30,18 +30,15 @@ rattle constraint) otherwise.
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import json
+import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any
 
 import numpy as np
 
-from qcar_gym.problems.conditions import MASS_RANGE, condition_space
-from qcar_gym.model.state_space import as_designs
-from qcar_gym.problems.penalty import exact_penalty
+from qcar_gym.problems.base import Problem
+from qcar_gym.problems.conditions import MASS_RANGE, ConditionSpace
 from qcar_gym.references.solver import CONSTRAINED_SOLVER_VERSION, ReferenceResult, constrained_metric_minimum
 
 #: Relative accuracy of the default Gauss-Legendre mean (8 nodes) of every ride metric (tested).
@@ -140,87 +137,125 @@ class MassDistribution:
         return d
 
 
-class RobustProblem:
+class RobustProblem(Problem):
     """A base problem's metrics as statistics over a driver-mass distribution (see the module docstring).
 
     Attributes
     ----------
-    base : problem
+    base : Problem
         The base problem (its own ``m`` is ignored: the mass comes from the distribution).
     distribution : MassDistribution
     statistic : str
-        ``"mean"`` or ``"worst"``: what :meth:`objective` of a base metric name returns.
+        ``"mean"`` or ``"worst"``: what a base metric name means as an objective.
     metric_names : tuple of str
         ``<metric>_mean`` and ``<metric>_worst`` of every base metric.
     objective_names : tuple of str
-        The base metric names (with :attr:`statistic`) and every name of :attr:`metric_names`.
+        The default objective (explicit, e.g. ``AW_seat_mean``) first, then every explicit name; a base metric
+        name is an alias read with :attr:`statistic`.
     constraint_names : tuple of str
         The base problem's (max over the masses).
     """
 
-    problem_name = "robust"
+    name = "robust"
 
-    def __init__(self, base, distribution: MassDistribution, statistic: str = "mean", objective: str | None = None):
+    def __init__(self, base: Problem, distribution: MassDistribution, statistic: str = "mean",
+                 objective: str | None = None):
         if statistic not in STATISTICS:
             raise ValueError(f"statistic must be one of {list(STATISTICS)}, got {statistic!r}")
-        if "m" not in condition_space(base.problem_name).names:
-            raise ValueError(f"base problem {base.problem_name!r} has no driver-mass condition 'm'")
+        space = base.condition_space
+        if space is None or "m" not in space.names or isinstance(base, RobustProblem):
+            raise ValueError(f"the base of a robust problem must be a problem with a driver-mass condition 'm', "
+                             f"got problem {base.name!r}")
         self.base = base
         self.distribution = distribution
         self.statistic = statistic
         self._base_metrics = tuple(k for k in base.metric_names if k != "J_mixed")  # J_mixed needs per-mass ideals
-        if objective is None:
-            objective = self._base_metrics[0]
-        self.default_objective = objective
         self.metric_names = tuple(f"{k}_{s}" for s in STATISTICS for k in self._base_metrics)
-        self.objective_names = (*self._base_metrics, *self.metric_names)
+        self.aliases = {k: f"{k}_{statistic}" for k in self._base_metrics}
+        self.objective_names = self.metric_names
+        default = self.canonical(self._base_metrics[0] if objective is None else objective)
+        self.objective_names = (default, *(k for k in self.metric_names if k != default))
         self.constraint_names = tuple(base.constraint_names)
-        self._key(objective)
+        self.design_names, self.design_units = base.design_names, base.design_units
+        rest = [i for i, k in enumerate(space.names) if k != "m"]
+        self.condition_space = None if not rest else ConditionSpace(
+            self.name, tuple(space.names[i] for i in rest), tuple(space.bounds[i] for i in rest),
+            tuple(space.units[i] for i in rest))
         mq, wq = distribution.quadrature()
         self.masses = np.concatenate([mq, distribution.grid()])  # every mass evaluated per design
         self.weights = wq
-        self._last: tuple[np.ndarray, dict] | None = None
 
     def __repr__(self) -> str:
         return (f"RobustProblem(base={self.base!r}, distribution={self.distribution!r}, "
                 f"statistic={self.statistic!r})")
 
-    names = property(lambda self: self.base.names)
     bounds = property(lambda self: self.base.bounds)
     params = property(lambda self: self.base.params)
     classic = property(lambda self: self.base.classic)
 
     @property
     def units(self) -> dict[str, str]:
-        u = getattr(self.base, "units", {})
+        u = self.base.units
         return {**{f"{k}_{s}": u.get(k, "") for s in STATISTICS for k in self._base_metrics},
                 **{k: u.get(k, "") for k in self.constraint_names}}
 
-    # Evaluation ---------------------------------------------------------------------------------
+    def validate(self, X) -> np.ndarray:
+        return self.base.validate(X)
+
+    # Identity, configuration and conditions --------------------------------------------------------------------
+    def _fingerprint_payload(self) -> dict:
+        return {"problem": "robust", "base": self.base.fingerprint(), "distribution": self.distribution.to_dict(),
+                "statistic": self.statistic, "objective": self.default_objective, "robust": ROBUST_VERSION,
+                "solver": CONSTRAINED_SOLVER_VERSION}
+
+    def to_config(self) -> dict:
+        base = {k: v for k, v in self.base.to_config().items() if k != "m"}
+        return {"base": self.base.name, "objective": self.default_objective, "statistic": self.statistic,
+                "distribution": self.distribution.to_dict(), **base}
+
+    def describe(self) -> str:
+        d = self.distribution
+        dist = (f"uniform on [{d.lo:g}, {d.hi:g}] kg" if d.kind == "uniform"
+                else f"normal, mean {d.mean:g} kg, sd {d.sd:g} kg")
+        cons = (f"; constraints {', '.join(self.constraint_names)} <= 0 for every driver" if self.constraint_names
+                else "")
+        return (f"robust problem: objective {self.default_objective} over driver masses {dist} ({d.nodes} "
+                f"quadrature nodes, {d.worst_points}-mass worst-case grid), base {self.base.describe()}{cons}")
+
+    @property
+    def conditions(self) -> dict[str, Any]:
+        """The base problem's conditions except the driver mass, which the distribution integrates out."""
+        return {k: v for k, v in self.base.conditions.items() if k != "m"}
+
+    def _with_conditions(self, conditions: dict[str, Any]) -> "RobustProblem":
+        return RobustProblem(self.base.with_conditions(**conditions), self.distribution, self.statistic,
+                             self.default_objective)
+
+    def _rows(self, conditions, n):
+        if conditions is not None:
+            raise ValueError("the robust problem takes no per-row conditions (its driver mass is integrated out); "
+                             "use with_conditions(...) for another road")
+        return None
+
+    # Evaluation ---------------------------------------------------------------------------------------------
     def per_mass(self, X, masses=None) -> dict[str, np.ndarray]:
-        """Every base metric and constraint of designs ``X`` (n, 4) at each mass, ``(n, q)`` arrays (one batched
+        """Every base metric and constraint of designs ``X`` (n, d) at each mass, ``(n, q)`` arrays (one batched
         call); ``masses`` default :attr:`masses` (quadrature nodes then the worst-case grid)."""
-        X = as_designs(X, self.params)
+        X = self.validate(X)
         M = self.masses if masses is None else np.asarray(masses, dtype=float)
         n, q = X.shape[0], M.size
+        keys = (*self._base_metrics, *self.constraint_names)
         out: dict[str, list] = {}
         chunk = max(1, 65536 // q)  # bounded memory on large batches (the reference solver's grid)
         for s in range(0, n, chunk):
             Xs = X[s:s + chunk]
             rows = np.repeat(Xs, q, axis=0)
-            cond = {"m": np.tile(M, Xs.shape[0])}
-            m = self.base.metrics(rows, conditions=cond)
-            if self.constraint_names:
-                m = {**m, **self.base.constraints(rows, conditions=cond)}
-            for k in (*self._base_metrics, *self.constraint_names):
+            m = self.base.values(rows, {"m": np.tile(M, Xs.shape[0])}, keys)
+            for k in keys:
                 out.setdefault(k, []).append(np.asarray(m[k], dtype=float).reshape(Xs.shape[0], q))
         return {k: np.concatenate(v, axis=0) for k, v in out.items()}
 
-    def _all(self, X) -> dict[str, np.ndarray]:
-        X = as_designs(X, self.params)
-        last = self._last
-        if last is not None and last[0].shape == X.shape and np.array_equal(last[0], X):
-            return last[1]
+    def _evaluate(self, X, conditions, names) -> dict[str, np.ndarray]:
         pm = self.per_mass(X)
         nq = self.weights.size
         out = {}
@@ -230,206 +265,98 @@ class RobustProblem:
             out[f"{k}_worst"] = pm[k].max(axis=1)
         for k in self.constraint_names:
             out[k] = pm[k].max(axis=1)
-        for v in out.values():
-            v.setflags(write=False)
-        self._last = (X.copy(), out)
         return out
 
-    def evaluate(self, X) -> dict[str, np.ndarray]:
-        """``<metric>_mean`` and ``<metric>_worst`` of every base metric for designs ``X`` (n, 4), each (n,)."""
-        m = self._all(X)
-        return {k: m[k].copy() for k in self.metric_names}
-
-    metrics = evaluate
-
-    def constraints(self, X) -> dict[str, np.ndarray]:
-        """Each base constraint's max over the masses (``<= 0``: feasible for every driver); ``{}`` without."""
-        m = self._all(X)
-        return {k: m[k].copy() for k in self.constraint_names}
-
-    def constraint_function(self) -> Callable[[np.ndarray], np.ndarray] | None:
-        """Batched ``g(X) -> (n, k)`` (columns :attr:`constraint_names`), or ``None`` when unconstrained."""
-        if not self.constraint_names:
-            return None
-        return lambda X: np.column_stack([self._all(X)[k] for k in self.constraint_names])
-
-    def violation(self, X) -> np.ndarray:
-        """Total violation ``sum_j max(g_j, 0)`` (n,) (zeros when unconstrained)."""
-        g = self.constraint_function()
-        X = as_designs(X, self.params)
-        return np.zeros(X.shape[0]) if g is None else np.maximum(g(X), 0.0).sum(axis=1)
+    metrics = Problem.evaluate
 
     def canonical_objective(self, name: str) -> str:
-        """The explicit name of objective ``name``: a base metric gets this problem's statistic (``"AW_seat"`` ->
-        ``"AW_seat_mean"``), an explicit one is returned as is; ``ValueError`` for an unknown name."""
-        return self._key(name)
+        """The explicit name of objective ``name`` (``"AW_seat"`` -> ``"AW_seat_mean"``): :meth:`canonical`."""
+        return self.canonical(name)
 
-    def _key(self, name: str) -> str:
-        if name not in self.objective_names:
-            raise ValueError(f"unknown objective {name!r} for the robust problem; available: {list(self.objective_names)}")
-        return name if name in self.metric_names else f"{name}_{self.statistic}"
+    # Layers above -------------------------------------------------------------------------------------------
+    def mean_mass_problem(self) -> Problem:
+        """The base problem at the distribution's mean driver mass."""
+        return self.base.with_conditions(m=self.distribution.expected_mass)
 
-    def objective(self, name: str | None = None) -> Callable[[np.ndarray], np.ndarray]:
-        """Batched ``f(X) -> (n,)``: a base metric name gives its :attr:`statistic`; ``<metric>_mean`` /
-        ``<metric>_worst`` name one explicitly. Default: the problem's objective."""
-        key = self._key(self.default_objective if name is None else name)
-        return lambda X: self._all(X)[key].copy()
-
-    def objectives(self, names) -> Callable[[np.ndarray], np.ndarray]:
-        """Batched ``F(X) -> (n, k)``: the named objectives (as :meth:`objective` reads them) as columns of one
-        evaluation over the masses."""
-        keys = [self._key(n) for n in ([names] if isinstance(names, str) else list(names))]
-        if not keys:
-            raise ValueError("names must name at least one objective, got an empty sequence")
-        return lambda X: np.column_stack([self._all(X)[k] for k in keys])
+    def observation(self) -> np.ndarray:
+        """The base problem's observation at the distribution's mean driver mass."""
+        return self.mean_mass_problem().observation()
 
     @property
-    def conditions(self) -> dict:
-        """The base problem's conditions except the driver mass, which the distribution integrates out."""
-        return {k: v for k, v in self.base.conditions.items() if k != "m"}
+    def observation_names(self) -> tuple[str, ...]:
+        return self.base.observation_names
 
-    # Reference -------------------------------------------------------------------------------------
-    def reference(self, name: str | None = None) -> ReferenceResult:
-        """Best (feasible for every driver) design of an objective by the project's deterministic constrained
-        reference solver (:func:`qcar_gym.references.solver.constrained_reference_minimum`); solved once per fingerprint
-        in this process, or taken from references imported with :func:`qcar_gym.problems.paper.problem.import_references` (as
-        ``qcar bench`` shares them with its workers), under the explicit (``AW_seat_mean``) or the short name."""
-        from qcar_gym.problems.paper.problem import known_reference, remember_reference
+    def observation_high(self) -> np.ndarray:
+        return self.base.observation_high()
 
-        name = self.default_objective if name is None else name
-        key = self._key(name)
-        fp = self.fingerprint()
-        res = known_reference(fp, key)
-        if res is None:
-            res = known_reference(fp, name)
-        if res is None:
-            res = self.solve_reference(key)
-        return remember_reference(fp, key, res)
+    def response_problem(self) -> Problem:
+        return self.mean_mass_problem()
 
-    def default_penalty(self, name: str | None = None) -> float:
-        """The default weight ``P`` of the total violation in ``f + P v`` (the design env's reward) for objective
-        ``name`` (default: the problem's): the project's one exact-penalty rule, :func:`qcar_gym.problems.penalty.
-        exact_penalty`, on this problem's robust objective and its max-over-masses constraints (``P = 10 max(r,
-        s)`` over a 7^4 grid of the box, ``f*`` from :meth:`reference`); ``0.0`` without constraints (base
-        ``"paper"``). Costs the reference solve and 2 401 robust evaluations; memoised."""
-        return exact_penalty(self, self._key(self.default_objective if name is None else name))
+    def named_designs(self) -> dict[str, np.ndarray]:
+        return self.base.named_designs()
+
+    @classmethod
+    def report_section(cls, entries):
+        from qcar_gym.problems.robust.report import robust_section
+
+        return robust_section(entries)
+
+    # Reference ----------------------------------------------------------------------------------------------
+    def _solve_reference(self, objective: str) -> ReferenceResult:
+        """Best (feasible for every driver) design by the constrained reference solver."""
+        from qcar_gym.problems.store import NoFeasibleDesign
+
+        try:
+            return self.solve_reference(objective)
+        except ValueError as err:
+            if isinstance(err, NoFeasibleDesign) or "no feasible design" not in str(err):
+                raise
+            raise NoFeasibleDesign(f"{err} (robust problem)") from None
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
-        """Run the reference solver now (ignoring the memo)."""
-        return constrained_metric_minimum(self._all, self._key(name), self.constraint_names, self.bounds, **kwargs)
-
-    def fingerprint(self) -> str:
-        """Hash of the base problem, distribution, statistic and versions."""
-        return self._fingerprint
-
-    @functools.cached_property
-    def _fingerprint(self) -> str:
-        payload = json.dumps({"problem": "robust", "base": self.base.fingerprint(),
-                              "distribution": self.distribution.to_dict(), "statistic": self.statistic,
-                              "objective": self.default_objective, "robust": ROBUST_VERSION,
-                              "solver": CONSTRAINED_SOLVER_VERSION}, sort_keys=True)
-        return hashlib.sha256(payload.encode()).hexdigest()[:16]
+        """Run the constrained reference solver now, ignoring the memo."""
+        fn = lambda X: self.values(X)  # noqa: E731 - the solver's batched metrics
+        return constrained_metric_minimum(fn, self.canonical(name), self.constraint_names, self.bounds, **kwargs)
 
 
 def make_robust_problem(base: str = "ride", objective: str | None = None, statistic: str = "mean",
-                        distribution: str | MassDistribution = "uniform", **base_kwargs) -> RobustProblem:
+                        distribution: "str | dict | MassDistribution" = "uniform", **base_kwargs) -> RobustProblem:
     """The robust problem over a driver-mass distribution.
 
     Parameters
     ----------
     base : str
-        A registered problem with a mass condition (``"ride"``, ``"paper"``).
+        A registered problem with a driver-mass condition ``m`` (``"ride"``, ``"paper"``).
     objective : str, optional
-        Default objective (a base metric; default ``AW_seat`` on ride, ``HA`` on paper).
+        Default objective (a base metric, read with ``statistic``, or an explicit ``<metric>_mean`` /
+        ``<metric>_worst``; default the base's first metric: ``AW_seat`` on ride, ``HA`` on paper).
     statistic : str
         ``"mean"`` or ``"worst"``.
-    distribution : str or MassDistribution
+    distribution : str, dict or MassDistribution
         ``"uniform"`` (on [50, 110] kg, 8 Gauss-Legendre nodes), ``"normal"`` (mean 80, sd 10 kg, 5 Gauss-Hermite
-        nodes) or a :class:`MassDistribution`.
+        nodes), a table of :class:`MassDistribution` fields, or a :class:`MassDistribution`.
     **base_kwargs
         Keywords of the base problem (``road_class=``, ``speed=``, ``s_max=``, Params overrides except ``m``).
     """
     from qcar_gym.problems.registry import make_problem
 
-    if not isinstance(base, str) or base == "robust":
+    if not isinstance(base, str):
         raise ValueError(f"base must be the name of a registered problem with a mass condition, got {base!r}")
     if "m" in base_kwargs:
         raise ValueError("m is not a keyword of the robust problem: the driver mass comes from distribution=")
     if isinstance(distribution, str):
         distribution = MassDistribution(kind=distribution)
+    elif isinstance(distribution, dict):
+        fields = [f.name for f in dataclasses.fields(MassDistribution)]
+        unknown = sorted(set(distribution) - set(fields))
+        if unknown:
+            raise ValueError(f"unknown distribution key(s) {unknown}; allowed: {fields}")
+        distribution = MassDistribution(**distribution)
     if not isinstance(distribution, MassDistribution):
-        raise ValueError(f"distribution must be 'uniform', 'normal' or a MassDistribution, got {distribution!r}")
+        raise ValueError(f"distribution must be 'uniform', 'normal', a table of {MassDistribution.__name__} fields "
+                         f"or a MassDistribution, got {distribution!r}")
     return RobustProblem(make_problem(base, **base_kwargs), distribution, statistic, objective)
 
 
-# The price of robustness -----------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class PriceOfRobustness:
-    """The robust designs evaluated at each mass against that mass's own optimum.
-
-    Attributes
-    ----------
-    objective : str
-        The base metric.
-    masses : ndarray (k,)
-        Masses of the table [kg].
-    optimum : ndarray (k,)
-        Each mass's own best feasible value ``f*(m)``.
-    designs : dict
-        ``label -> x (4,)``: ``mean`` and ``worst`` (the robust optima) and ``nominal`` (the optimum at the base
-        problem's own mass).
-    values : dict
-        ``label -> (k,)``: the design's metric at each mass.
-    feasible : dict
-        ``label -> (k,) bool``: whether the design meets the constraints at each mass.
-    """
-
-    objective: str
-    masses: np.ndarray
-    optimum: np.ndarray
-    designs: dict
-    values: dict
-    feasible: dict
-    nominal_mass: float
-
-    def excess(self, label: str) -> np.ndarray:
-        """Relative excess ``f(x_label; m) / f*(m) - 1`` at each mass."""
-        return self.values[label] / self.optimum - 1.0
-
-    def to_rows(self) -> list[dict]:
-        rows = []
-        for i, m in enumerate(self.masses):
-            row = {"m": float(m), "optimum": float(self.optimum[i])}
-            for lab in self.designs:
-                row[lab] = float(self.values[lab][i])
-                row[f"{lab}_excess"] = float(self.excess(lab)[i])
-                row[f"{lab}_feasible"] = bool(self.feasible[lab][i])
-            rows.append(row)
-        return rows
-
-
-def price_of_robustness(objective: str = "AW_seat", masses=None, base: str = "ride",
-                        distribution: str | MassDistribution = "uniform", **base_kwargs) -> PriceOfRobustness:
-    """Solve the mean- and worst-case robust designs and each mass's own optimum, and evaluate every design at
-    every mass (``masses`` default: 7 equally spaced over the distribution's support)."""
-    from qcar_gym.problems.conditions import reference_for
-    from qcar_gym.problems.registry import make_problem
-
-    probs = {s: make_robust_problem(base, objective, s, distribution, **base_kwargs) for s in STATISTICS}
-    dist = probs["mean"].distribution
-    masses = np.linspace(*dist.support, 7) if masses is None else np.asarray(masses, dtype=float)
-    designs = {s: np.asarray(p.reference(objective).x, dtype=float) for s, p in probs.items()}
-    nominal = make_problem(base, **base_kwargs)
-    designs["nominal"] = np.asarray(nominal.reference(objective).x, dtype=float)
-    optimum = np.array([reference_for(base, {"m": float(m)}, objective, **base_kwargs).fun for m in masses])
-    values, feasible = {}, {}
-    for lab, x in designs.items():
-        pm = probs["mean"].per_mass(x[None, :], masses)
-        values[lab] = pm[objective][0]
-        g = [pm[k][0] for k in probs["mean"].constraint_names]
-        feasible[lab] = np.all(np.array(g) <= 0.0, axis=0) if g else np.ones(masses.size, bool)
-    return PriceOfRobustness(objective, masses, optimum, designs, values, feasible, float(nominal.params.m))
-
-
-__all__ = ["HERMITE_RTOL", "QUADRATURE_RTOL", "STATISTICS", "WORST_RTOL", "MassDistribution", "PriceOfRobustness",
-           "RobustProblem", "make_robust_problem", "price_of_robustness"]
+__all__ = ["HERMITE_RTOL", "QUADRATURE_RTOL", "STATISTICS", "WORST_RTOL", "MassDistribution", "RobustProblem",
+           "make_robust_problem"]

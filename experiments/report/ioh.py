@@ -41,8 +41,9 @@ import numpy as np
 
 from qcar_gym.utils.fileio import atomic_write_text
 
-from .config import read_saved_config
-from .runner import load_references, plan_runs, read_result, read_trace, run_paths
+from experiments.config.single import read_saved_config
+from experiments.infra.records import read_record, read_trace
+from experiments.tracks.single import SUMMARY_COLUMNS, TRACE_KEYS, SingleTrack, load_references, plan_runs
 
 #: Format version written in the meta files (the JSON meta-data format of IOHexperimenter >= 0.3.3).
 FORMAT_VERSION = "0.3.3"
@@ -104,12 +105,14 @@ def export(run_dir: str | pathlib.Path, out: str | pathlib.Path, *, scale: str =
     groups: dict[tuple[str, str], list] = {}
     skipped = 0
     for run in plan_runs(config):
-        json_path, npz_path = run_paths(run, run_dir)
-        rec = read_result(json_path)
+        json_path, npz_path = SingleTrack.paths(run, run_dir)
+        rec = read_record(json_path, SUMMARY_COLUMNS)
         if rec is None or rec.get("fingerprint") != run.fingerprint or rec["row"]["error"] is not None:
             skipped += 1
             continue
-        groups.setdefault((run.optimizer.name, run.problem.name), []).append((run, rec["row"], read_trace(npz_path)))
+        tr = read_trace(npz_path, TRACE_KEYS, optional=("violation",))
+        tr.setdefault("violation", np.zeros(tr["f"].shape[0]))
+        groups.setdefault((run.optimizer.name, run.problem.name), []).append((run, rec["row"], tr))
     metas = []
     for (opt_name, prob_name), items in groups.items():
         fid = fids[prob_name]

@@ -16,13 +16,17 @@ the tables give the median and the interquartile range over seeds at the budget.
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 import numpy as np
 
 from qcar_gym.utils.fileio import atomic_savefig, atomic_write_text
-from qcar_gym.references.pareto import nondominated_mask, reference_front
+from qcar_gym.problems.fronts import reference_front
+from qcar_gym.references.pareto import nondominated_mask
+from qcar_gym.utils.extras import require
+
+from experiments.config import MOConfig, read_saved
+from experiments.tracks.mo import MOTrack, plan_mo_runs, read_mo_trace
 
 _DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
@@ -31,11 +35,7 @@ HV_REFERENCE = (1.1, 1.1)
 
 
 def _moocore():
-    try:
-        import moocore
-    except ImportError as exc:
-        raise ImportError('the MO report needs moocore, of the mo extra: pip install "qcar-gym[mo]"') from exc
-    return moocore
+    return require("moocore", "the MO report (hypervolume, IGD+)")
 
 
 def normalise(F: np.ndarray, ideal: np.ndarray, nadir: np.ndarray) -> np.ndarray:
@@ -82,15 +82,13 @@ def indicator_curves(F: np.ndarray, front_Z: np.ndarray, ideal, nadir, ts: np.nd
     return np.array(hv), np.array(igd)
 
 
-def table1_points(prob, pair) -> dict[str, np.ndarray]:
-    """The paper's Table 1 designs' values of ``pair``: classic designs, per-objective optima, J_mixed optimum (on
-    another problem, e.g. ride: the classic designs and the (constrained) optima of the pair's two objectives)."""
-    designs = {"classic (lower)": prob.classic["lower"], "classic (upper)": prob.classic["upper"]}
-    paper = getattr(prob, "problem_name", "paper") == "paper"
-    for k in ("HA", "CF", "SD", "TD", "SMA") if paper else tuple(pair):
+def landmark_points(prob, pair) -> dict[str, np.ndarray]:
+    """Values of ``pair`` at the designs worth marking beside a front: the problem's named designs (the classic
+    ones), the reference optima of the pair's two objectives and of the problem's default objective (the paper
+    problem's ``J_mixed`` compromise)."""
+    designs = dict(prob.named_designs())
+    for k in dict.fromkeys((*pair, prob.default_objective)):
         designs[f"{k} optimum"] = prob.reference(k).x
-    if paper:
-        designs["J_mixed optimum"] = prob.reference("mixed").x
     F = prob.objectives(pair)
     return {label: F(np.asarray(x)[None])[0] for label, x in designs.items()}
 
@@ -107,13 +105,14 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .mo_runner import mo_config_from_dict, mo_run_paths, plan_mo_runs, read_mo_trace
-
     out = pathlib.Path(out_dir)
-    config = mo_config_from_dict(json.loads((out / "config.json").read_text()))
+    config = read_saved(out)
+    if not isinstance(config, MOConfig):
+        raise ValueError(f"{out} is not an MO output folder (its config.json has no [experiment] track = 'mo')")
     runs = plan_mo_runs(config)
+    track = MOTrack(config)
     ts = checkpoints(config.budget)
-    lines = ["# Multi-objective benchmark", "",
+    lines = [f"# {config.name}", "",
              f"{len(config.fronts)} fronts x {len(config.methods)} methods x {config.seeds} seeds, budget "
              f"{config.budget} evaluations, master seed {config.master_seed}.", "",
              "Objectives normalised by the reference front's ideal and nadir points; HV (moocore) with reference "
@@ -127,16 +126,14 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         lines += [f"## {fs.name}: {fs.pair[0]} vs {fs.pair[1]}", "",
                   f"Reference front: {front.F.shape[0]} points; ideal {ideal.tolist()}, nadir {nadir.tolist()}.",
                   "", "| method | runs | HV ratio | IGD+ | front size |", "|---|---|---|---|---|"]
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 5), dpi=_DPI)
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.5, 5), dpi=_DPI, gridspec_kw={"wspace": 0.55})
         ax.plot(front.F[:, 0], front.F[:, 1], "k-", lw=2, alpha=0.5, label="reference front", zorder=1)
         for j, ms in enumerate(config.methods):
             curves, finals, sizes = [], [], []
             for run in (r for r in runs if r.front == fs and r.method == ms):
-                json_path, npz_path = mo_run_paths(run, out)
-                rec = json.loads(json_path.read_text()) if json_path.exists() else None
-                if rec is None or rec["row"].get("error") or not npz_path.exists():
+                if not track.is_finished(run, out):  # missing, failed or damaged: not in the statistics
                     continue
-                trace = read_mo_trace(npz_path)
+                trace = read_mo_trace(track.paths(run, out)[1])
                 ok = trace["violation"] <= 0.0  # a constrained front: only feasible evaluations count
                 F = trace["F"]
                 hv, igd = indicator_curves(F, fZ, ideal, nadir, ts, ok)
@@ -162,14 +159,14 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
             ax2.fill_between(ts, np.percentile(HV, 25, axis=0), np.percentile(HV, 75, axis=0), color=color,
                              alpha=0.2)
         markers = "sDv^<>*P"
-        for (label, v), mk in zip(table1_points(prob, fs.pair).items(), markers):
+        for (label, v), mk in zip(landmark_points(prob, fs.pair).items(), markers):
             ax.plot(v[0], v[1], mk, ms=9, mfc="none", mec="k", mew=1.5, label=label, zorder=3)
         ax.set_xlabel(fs.pair[0])
         ax.set_ylabel(fs.pair[1])
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_title(f"{fs.name}: final non-dominated sets at {config.budget} evaluations")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         ax2.set_xscale("log")
         ax2.set_xlabel("evaluations")
         ax2.set_ylabel("HV ratio (median, IQR band)")
@@ -185,5 +182,5 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
     return path
 
 
-__all__ = ["HV_REFERENCE", "checkpoints", "hypervolume", "igd_plus", "indicator_curves", "normalise",
-           "table1_points", "write_mo_report"]
+__all__ = ["HV_REFERENCE", "checkpoints", "hypervolume", "igd_plus", "indicator_curves", "landmark_points",
+           "normalise", "write_mo_report"]

@@ -13,8 +13,9 @@ import numpy as np
 
 from qcar_gym.utils.fileio import atomic_savefig
 
-from .amortised import read_method
-from .config import AmortisedSpec, ExperimentConfig
+from experiments.config.amortised import AmortisedSpec
+from experiments.config.single import ExperimentConfig
+from experiments.tracks.amortised.track import read_method
 
 _DPI = 110  # figures are made at the resolution they are saved at: see qcar_gym.utils.fileio.atomic_savefig
 
