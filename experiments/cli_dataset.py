@@ -1,5 +1,8 @@
 """``qcar dataset``: the reference optimum at many conditions, written as CSV/Parquet with a JSON card.
 
+Exit status: 0, or the number of conditions whose solve failed (at most 63; the others are kept), or the
+statuses every long job shares (64 usage, 74 I/O, 75 locked folder, 130 Ctrl-C, 143 SIGTERM).
+
 Example: ``qcar dataset --problem ride --n 256 --seed 0 --out DIR`` (seeded uniform conditions) or
 ``qcar dataset --problem ride --grid --levels m=5,speed=6 --out DIR``; ``--config FILE`` reads a ``[dataset]``
 table and the flags override it; ``--jobs N`` solves conditions on N worker processes. Ctrl-C keeps every finished
@@ -11,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import sys
 
 from experiments.infra.jobs import run_job
 
@@ -49,7 +53,8 @@ def cmd_dataset(args: argparse.Namespace) -> int:
     from qcar_gym.problems.dataset_io import read_dataset
 
     from experiments.config import DatasetConfig, Table, load_dataset_config, thaw
-    from experiments.tracks.dataset import build_dataset
+    from experiments.infra.sweep import MAX_EXIT_STATUS
+    from experiments.tracks.dataset import DatasetIncomplete, build_dataset
 
     cfg = load_dataset_config(args.config) if args.config else DatasetConfig()
     grid = args.grid or args.package or args.levels is not None
@@ -68,9 +73,15 @@ def cmd_dataset(args: argparse.Namespace) -> int:
                       seed=args.seed, out=out, levels=None if levels is None else Table(sorted(levels.items())))
 
     def job() -> int:
-        path = build_dataset(cfg.problem, cfg.out, objective=cfg.objective, sampling=cfg.sampling_spec(),
-                             problem_kwargs=thaw(cfg.problem_kwargs) or {}, progress=not args.no_progress,
-                             jobs=args.jobs)
+        try:
+            path = build_dataset(cfg.problem, cfg.out, objective=cfg.objective, sampling=cfg.sampling_spec(),
+                                 problem_kwargs=thaw(cfg.problem_kwargs) or {}, progress=not args.no_progress,
+                                 jobs=args.jobs)
+        except DatasetIncomplete as exc:  # exit status: the number of failed conditions, as qcar bench's runs
+            for condition, error, _ in exc.failures:
+                print(f"qcar dataset: condition {condition} failed: {error}", file=sys.stderr)
+            print(f"qcar dataset: {exc}", file=sys.stderr)
+            return min(len(exc.failures), MAX_EXIT_STATUS)
         if args.package:  # the package ships the tables and the card only
             for name in ("rows.jsonl", "spec.json"):
                 (pathlib.Path(path) / name).unlink(missing_ok=True)

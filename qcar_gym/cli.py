@@ -212,6 +212,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"qcar: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except ImportError as exc:  # an optional extra that is not installed: named, with its pip command
+        from qcar_gym.utils.extras import MissingExtraError
+
+        if not isinstance(exc, MissingExtraError):
+            raise
+        print(f"qcar: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     except OSError as exc:  # a local file or folder (Dask's own errors are handled by qcar bench)
         print(f"qcar: I/O error: {io_error_message(exc)}", file=sys.stderr)
         return EXIT_IOERR

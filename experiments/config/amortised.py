@@ -159,7 +159,7 @@ def parse_amortised(i: int, table: Any, check_methods: bool = True) -> Amortised
     except TypeError as exc:
         raise ValueError(f"{where}: {exc}") from None
     if check_methods:
-        from experiments.config.single import OptimizerSpec, check_optimizer
+        from experiments.config.optimizer import OptimizerSpec, check_optimizer
 
         for m in spec.methods:
             if m in AMORTISED_SPECIAL:

@@ -47,7 +47,11 @@ class DatasetConfig:
             raise ValueError(f"dataset.objective must be a string, got {self.objective!r}")
         if not isinstance(self.out, str) or not self.out:
             raise ValueError(f"dataset.out must be a non-empty path string, got {self.out!r}")
-        self.sampling_spec()  # validates sampling, n, seed, levels
+        if self.levels and self.sampling != "grid":
+            raise ValueError(f"dataset.levels {dict(thaw(self.levels))} apply to sampling = 'grid', not to "
+                             f"sampling = {self.sampling!r}")
+        sampling = self.sampling_spec()  # validates sampling, n, seed, levels
+        sampling.conditions(condition_space(self.problem))  # levels against the problem's conditions
 
     def sampling_spec(self):
         """The :class:`qcar_gym.problems.datasets.Sampling` of this config."""

@@ -106,6 +106,8 @@ def _front(i: int, t: Any) -> FrontSpec:
         prob = spec.make()
         canon = (prob.canonical(pair[0]), prob.canonical(pair[1]))
         prob.objectives(canon)
+        if prob.constraint_names:  # a front needs feasible designs: refused now, not when the report needs it
+            prob.reference(canon[0])
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{where}: {exc}") from None
     label = t.get("name", f"{problem}-{canon[0]}-{canon[1]}")

@@ -10,7 +10,7 @@ import pathlib
 import socket
 
 #: Lock file of a running job in its output folder.
-LOCK_FILE = ".qcar-bench.lock"
+LOCK_FILE = ".qcar.lock"
 
 
 class OutputLocked(RuntimeError):

@@ -11,7 +11,7 @@ Layout of an output folder::
     summary.csv                                  one row per run, rebuilt from the run files after every sweep
     runs/<a>/<b>/seed-<k>.json                   the run's record (fingerprint, definition, row, traceback)
     runs/<a>/<b>/seed-<k>.npz                    its trace (the track's arrays)
-    .qcar-bench.lock                             while a sweep runs (:mod:`experiments.infra.lock`)
+    .qcar.lock                                   while a sweep runs (:mod:`experiments.infra.lock`)
 """
 
 from __future__ import annotations

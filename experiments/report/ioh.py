@@ -59,7 +59,7 @@ def scaled(f: np.ndarray, f_ref: float, scale: str) -> np.ndarray:
             raise ValueError(f"scale='ratio' needs f_ref > 0, got f_ref={f_ref!r}; use scale='gap' or 'raw'")
         return np.asarray(f, dtype=float) / f_ref
     if scale == "gap":
-        return (np.asarray(f, dtype=float) - f_ref) / abs(f_ref)
+        return (np.asarray(f, dtype=float) - f_ref) / (abs(f_ref) if f_ref != 0 else 1.0)
     if scale == "raw":
         return np.asarray(f, dtype=float).copy()
     raise ValueError(f"scale={scale!r}; allowed: {list(SCALES)}")

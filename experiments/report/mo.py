@@ -88,7 +88,7 @@ def landmark_points(prob, pair) -> dict[str, np.ndarray]:
     problem's ``J_mixed`` compromise)."""
     designs = dict(prob.named_designs())
     for k in dict.fromkeys((*pair, prob.default_objective)):
-        designs[f"{k} optimum"] = prob.reference(k).x
+        designs[f"{prob.metric_of(k)} optimum"] = prob.reference(k).x
     F = prob.objectives(pair)
     return {label: F(np.asarray(x)[None])[0] for label, x in designs.items()}
 
@@ -126,7 +126,7 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         lines += [f"## {fs.name}: {fs.pair[0]} vs {fs.pair[1]}", "",
                   f"Reference front: {front.F.shape[0]} points; ideal {ideal.tolist()}, nadir {nadir.tolist()}.",
                   "", "| method | runs | HV ratio | IGD+ | front size |", "|---|---|---|---|---|"]
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.5, 5), dpi=_DPI, gridspec_kw={"wspace": 0.55})
+        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.5, 5), dpi=_DPI, layout="constrained")
         ax.plot(front.F[:, 0], front.F[:, 1], "k-", lw=2, alpha=0.5, label="reference front", zorder=1)
         for j, ms in enumerate(config.methods):
             curves, finals, sizes = [], [], []
@@ -161,8 +161,8 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         markers = "sDv^<>*P"
         for (label, v), mk in zip(landmark_points(prob, fs.pair).items(), markers):
             ax.plot(v[0], v[1], mk, ms=9, mfc="none", mec="k", mew=1.5, label=label, zorder=3)
-        ax.set_xlabel(fs.pair[0])
-        ax.set_ylabel(fs.pair[1])
+        ax.set_xlabel(f"{fs.pair[0]} [{prob.units.get(prob.metric_of(fs.pair[0]), '')}]")
+        ax.set_ylabel(f"{fs.pair[1]} [{prob.units.get(prob.metric_of(fs.pair[1]), '')}]")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_title(f"{fs.name}: final non-dominated sets at {config.budget} evaluations")
@@ -173,7 +173,6 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         ax2.set_title("hypervolume against evaluations")
         ax2.legend(fontsize=8)
         if figures:  # drawing (layout, savefig) is the cost; the plot calls above are cheap
-            fig.tight_layout()
             atomic_savefig(fig, out / f"{fs.name}.png", dpi=_DPI)
             lines += ["", f"![{fs.name}]({fs.name}.png)", ""]
         plt.close(fig)

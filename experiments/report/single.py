@@ -48,7 +48,7 @@ from experiments.report.figures import PLOT_FLOOR, plot_aggregate, plot_problem
 from experiments.report.stats import BOOTSTRAP_B, BOOTSTRAP_LEVEL, BOOTSTRAP_SEED, MethodRuns
 from experiments.report.tables import (ert_table, feasibility_table, fixed_budget_table, mean_rank_table,
                                        median_ci_table, rank_sum_table, wall_table)
-from experiments.tracks.single import SUMMARY_COLUMNS, TRACE_KEYS, SingleTrack, load_references, plan_runs
+from experiments.tracks.single import SUMMARY_COLUMNS, TRACE_KEYS, SingleTrack, gap_scale, load_references, plan_runs
 
 
 def load_runs(config: ExperimentConfig, out_dir: pathlib.Path) -> tuple[dict, list[dict]]:
@@ -71,7 +71,7 @@ def load_runs(config: ExperimentConfig, out_dir: pathlib.Path) -> tuple[dict, li
         # a damaged trace: ValueError naming the file (exit 64)
         tr = read_trace(npz_path, TRACE_KEYS, nfev=row["nfev"], optional=("violation",))
         with np.errstate(invalid="ignore"):  # best is inf before the first feasible evaluation
-            gap = (tr["best"] - row["f_ref"]) / abs(row["f_ref"])
+            gap = (tr["best"] - row["f_ref"]) / gap_scale(row["f_ref"])
         violation = tr.get("violation")
         frac = float(np.mean(violation == 0)) if violation is not None and violation.size else 1.0
         row = {**row, "feasible_frac": frac}
@@ -142,7 +142,7 @@ def write_report(out_dir: str | pathlib.Path, *, figures: bool = True) -> pathli
          f"{config.master_seed}. Problems: {', '.join(p.name for p in config.problems)}. Optimisers: {methods}. "
          f"Runs: {n_ok} finished, {len(failed)} failed, {n_missing} missing."), "",
         ("Gap = (f - f_ref) / |f_ref| with f_ref = `prob.reference(objective).fun` (the deterministic reference "
-         "optimum); a run that stops before the budget keeps its last best value. Figures draw gaps <= "
+         "optimum; f - f_ref where f_ref = 0); a run that stops before the budget keeps its last best value. Figures draw gaps <= "
          f"{PLOT_FLOOR:g} (the reference reached within its accuracy) at {PLOT_FLOOR:g}; tables show them as they "
          "are (slightly negative values: an optimiser beat the reference solver in the last digits)."), "",
     ]

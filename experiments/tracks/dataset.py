@@ -36,6 +36,17 @@ ROW_KEYS = ("feasible", "objective", "nfev", "fingerprint")
 MAX_CONDITIONS = 1_000_000
 
 
+class DatasetIncomplete(RuntimeError):
+    """Some conditions' solves failed: ``failures`` ``[(condition, error, traceback), ...]``; every other row is kept
+    in ``rows.jsonl``, and the same build does the failed ones again."""
+
+    def __init__(self, failures: list[tuple[dict, str, str]], rows_path: pathlib.Path):
+        self.failures = failures
+        first = failures[0]
+        super().__init__(f"{len(failures)} condition(s) failed, e.g. {first[0]}: {first[1]} (the finished rows are "
+                         f"kept in {rows_path}: rerun the same command to do the failed ones again)")
+
+
 def solve_item(item: tuple, out_dir=None) -> dict:
     """``{"index", "row"}`` of one condition (a pool item ``(index, problem, objective, condition, kwargs)``), or
     ``{"index", "error", "traceback"}`` when it fails."""
@@ -105,8 +116,8 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
     on_row : callable, optional
         ``on_row(index, row)`` after each row is kept.
 
-    Returns the folder. Raises ``OutputLocked`` when another build holds the folder, ``RuntimeError`` naming the
-    first condition whose solve failed (the other rows are kept), ``KeyboardInterrupt`` (rows kept).
+    Returns the folder. Raises ``OutputLocked`` when another build holds the folder, :class:`DatasetIncomplete`
+    naming the conditions whose solve failed (the other rows are kept), ``KeyboardInterrupt`` (rows kept).
     """
     space = condition_space(problem)
     problem_kwargs = dict(problem_kwargs or {})
@@ -134,14 +145,14 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
         done = read_rows(rows_path, want, space.names, warn=lambda m: print(m, file=sys.stderr))
         t0, c0 = time.perf_counter(), time.process_time()
         todo = [(i, problem, objective, want[i], problem_kwargs) for i in range(n) if i not in done]
-        failure = None
+        failures = []
         with open(rows_path, "a") as fh, progress_bar(n, initial=n - len(todo), desc=f"dataset {problem}/{objective}",
                                                       disable=not progress, unit="cond") as bar:
             it = iter_local(todo, out, jobs, solve_item, _item_failure)
             try:
                 for _, res in it:
                     if "error" in res:
-                        failure = failure or res
+                        failures.append((want[res["index"]], res["error"], res.get("traceback", "")))
                         continue
                     fh.write(json.dumps({"index": res["index"], "row": res["row"]}) + "\n")
                     fh.flush()
@@ -152,10 +163,11 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
                     bar.update(1)
             finally:
                 it.close()
-        if failure is not None:
-            raise RuntimeError(f"the reference solve of condition {want[failure['index']]} failed: {failure['error']}"
-                               f" (the {len(done)} finished rows are kept in {rows_path})\n{failure['traceback']}")
+        if failures:
+            raise DatasetIncomplete(failures, rows_path)
         rows = [done[i] for i in range(n)]
+        # every row is there: the rows file again holds exactly one usable line per condition, in order
+        atomic_write_text(rows_path, "".join(json.dumps({"index": i, "row": r}) + "\n" for i, r in enumerate(rows)))
         _add_penalty_terms(base, objective, rows, want)
         _write_tables(out, list(rows[0]), rows)
         _write_card(out, spec, base, space, rows, len(todo), time.perf_counter() - t0, time.process_time() - c0)
@@ -226,4 +238,4 @@ def _cell(v: Any) -> str:
     return str(v)
 
 
-__all__ = ["MAX_CONDITIONS", "ROW_KEYS", "build_dataset", "read_rows", "solve_item"]
+__all__ = ["DatasetIncomplete", "MAX_CONDITIONS", "ROW_KEYS", "build_dataset", "read_rows", "solve_item"]

@@ -116,5 +116,14 @@ class MOTrack(RunTrack):
         return float(run.budget)
 
 
+def run_mo_sweep(config: MOConfig, *, jobs: int = 1, scheduler: str | None = None, progress: bool = True,
+                 config_text: str | None = None):
+    """Run every unfinished run of an MO config into ``config.out`` (the shared sweep on an :class:`MOTrack`)."""
+    from experiments.infra.sweep import run_track
+
+    return run_track(MOTrack(config), config.out, config_data=config.to_dict(), config_text=config_text,
+                     jobs=jobs, scheduler=scheduler, progress=progress)
+
+
 __all__ = ["MORun", "MOTrack", "SUMMARY_COLUMNS", "TRACE_KEYS", "execute_mo_run", "plan_mo_runs", "read_mo_trace",
-           "row_template"]
+           "row_template", "run_mo_sweep"]

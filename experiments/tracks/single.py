@@ -73,6 +73,12 @@ def plan_runs(config: ExperimentConfig) -> list[RunSpec]:
             for p in config.problems for o in config.optimizers for k in range(config.seeds)]
 
 
+def gap_scale(f_ref: float) -> float:
+    """The denominator of the gap ``(f - f_ref) / scale``: ``|f_ref|``, or 1 where the reference value is 0 (the gap
+    is then the absolute difference)."""
+    return abs(f_ref) if f_ref != 0 else 1.0
+
+
 def row_template(run: RunSpec) -> dict:
     """The run's summary row before it ran."""
     return {"problem": run.problem.name, "kind": run.problem.problem, "objective": run.problem.objective,
@@ -118,7 +124,7 @@ def execute_run(run: RunSpec, out_dir) -> dict:
         feasible = bool(res.feasible)
         # a run that never found a feasible design has no gap (feasible False, gap empty): it reaches no target
         row.update(nfev=int(res.nfev), best_f=float(res.fun), f_ref=f_ref,
-                   gap=(float(res.fun) - f_ref) / abs(f_ref) if feasible else None, feasible=feasible,
+                   gap=(float(res.fun) - f_ref) / gap_scale(f_ref) if feasible else None, feasible=feasible,
                    violation=float(res.violation), wall_s=wall, x=[float(v) for v in np.asarray(res.x, dtype=float)])
     except Exception as exc:  # a failing run is recorded, the sweep goes on
         row["error"] = f"{type(exc).__name__}: {exc}"
@@ -162,8 +168,8 @@ def _read_references(path: pathlib.Path) -> dict:
 def share_references(runs: list[RunSpec], out_dir: pathlib.Path, progress: bool = True) -> None:
     """Solve the reference optima the runs need once, here, and save them to ``references.json`` for the workers
     and the report: each problem's objective and the objectives its report table shows
-    (``Problem.shared_references``). A problem that cannot even be built, or has no feasible design, is left to
-    its runs, which record the error."""
+    (``Problem.shared_references``). A problem that cannot be built is left to its runs, which record the error; a
+    constrained problem without any feasible design raises ``ValueError`` (exit 64) before any run."""
     from qcar_gym.problems.store import NoFeasibleDesign, export_references, known_reference, shipped_reference
 
     load_references(out_dir)
@@ -183,8 +189,9 @@ def share_references(runs: list[RunSpec], out_dir: pathlib.Path, progress: bool 
                   "with the package)", file=sys.stderr)
         try:
             exported = export_references(prob, names)
-        except NoFeasibleDesign:
-            continue
+        except NoFeasibleDesign as exc:
+            raise ValueError(f"problem {spec.name!r} has no feasible design, so no run of it can be scored against "
+                             f"a reference ({exc}); change its keywords (a milder road, a larger s_max)") from None
         for k, entry in exported.items():
             data.setdefault(k, {}).update(entry)
     if data:
@@ -220,5 +227,16 @@ class SingleTrack(RunTrack):
         share_references(pending, out_dir, progress=progress)
 
 
+def run_sweep(config: ExperimentConfig, *, jobs: int = 1, scheduler: str | None = None, progress: bool = True,
+              config_text: str | None = None):
+    """Run every unfinished run of ``config`` into ``config.out`` and rebuild ``summary.csv``
+    (:func:`experiments.infra.sweep.run_track` on a :class:`SingleTrack`); returns the
+    :class:`~experiments.infra.sweep.SweepResult`."""
+    from experiments.infra.sweep import run_track
+
+    return run_track(SingleTrack(config), config.out, config_data=config.to_dict(), config_text=config_text,
+                     jobs=jobs, scheduler=scheduler, progress=progress)
+
+
 __all__ = ["EXPECTED_COST", "REFERENCES_FILE", "RunSpec", "SUMMARY_COLUMNS", "SingleTrack", "TRACE_KEYS",
-           "execute_run", "load_references", "plan_runs", "row_template", "share_references"]
+           "execute_run", "gap_scale", "load_references", "plan_runs", "row_template", "run_sweep", "share_references"]

@@ -86,6 +86,12 @@ class Params:
         if b is None:
             ks, cs = self.k_s_classic, self.c_s_classic
             b = (_K_C_RANGE, _C_C_RANGE, (0.5 * ks, 1.5 * ks), (0.5 * cs, 1.5 * cs))
+        flat = np.asarray(b, dtype=object).ravel() if not isinstance(b, np.ndarray) else b.ravel()
+        wrong = [v for v in flat if isinstance(v, (bool, np.bool_, str, bytes, complex, np.complexfloating))
+                 or not isinstance(v, (int, float, np.integer, np.floating))]
+        if wrong:  # nothing is coerced: a string, a bool or a complex number is no bound
+            raise ValueError(f"bounds must be a (4, 2) array of real numbers [[lo, hi], ...] for {DESIGN_NAMES}, "
+                             f"got the entry {wrong[0]!r}")
         arr = np.asarray(b, dtype=float) if not isinstance(b, np.ndarray) else b.astype(float)
         if arr.shape != (4, 2):
             raise ValueError(f"bounds must have shape (4, 2) for {DESIGN_NAMES}, got shape {arr.shape}")

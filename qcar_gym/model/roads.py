@@ -81,7 +81,8 @@ class ISO8608Road:
             object.__setattr__(self, f, _positive(f, getattr(self, f)))
         if not self.n_min < self.n_max:
             raise ValueError(f"n_min must be < n_max, got n_min={self.n_min!r}, n_max={self.n_max!r}")
-        if int(self.n_waves) != self.n_waves or self.n_waves < 1:
+        if isinstance(self.n_waves, (bool, np.bool_)) or not isinstance(self.n_waves, (int, np.integer)) \
+                or self.n_waves < 1:
             raise ValueError(f"n_waves must be a positive integer, got {self.n_waves!r}")
         if isinstance(self.seed, (bool, np.bool_)) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")

@@ -54,6 +54,7 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 import numpy as np
 
 from qcar_gym.problems import store
+from qcar_gym.problems.objectives import ProblemColumns, ProblemObjective, ReportEntry, same_batch
 from qcar_gym.problems.store import NoFeasibleDesign
 from qcar_gym.problems.conditions import ConditionSpace
 from qcar_gym.references import solver
@@ -168,7 +169,7 @@ class Problem(abc.ABC):
         rows = self._rows(conditions, X.shape[0])
         want = None if names is None else frozenset(names)
         last = self.__dict__.get("_last_batch")
-        if last is not None and _same_batch(last, X, rows) and (
+        if last is not None and same_batch(last, X, rows) and (
                 last[3] is None or (want is not None and want <= last[2].keys())):
             return last[2]
         out = self._evaluate(X, rows, want)
@@ -394,54 +395,6 @@ class Problem(abc.ABC):
         from qcar_gym.problems.report_table import design_table
 
         return design_table(entries)
-
-
-class ReportEntry:
-    """One problem of a sweep as the report's design tables see it: its ``label``, the ``problem``, the canonical
-    ``objective`` and ``best``: ``{optimiser label: (method, runs, x)}``, each optimiser's best design over its
-    runs (``x`` ``None`` when none of its runs found a feasible design)."""
-
-    __slots__ = ("label", "problem", "objective", "best")
-
-    def __init__(self, label: str, problem: Problem, objective: str, best: dict):
-        self.label, self.problem, self.objective, self.best = label, problem, objective, best
-
-
-class ProblemObjective:
-    """Batched ``f(X, conditions=None) -> (n,)``: one metric of a problem. A small object rather than a closure
-    so that it (and what holds it) pickles, for process pools and ``SubprocVecEnv``."""
-
-    def __init__(self, problem: Problem, metric: str):
-        self.problem, self.metric = problem, metric
-
-    def __call__(self, X, conditions: dict | None = None) -> np.ndarray:
-        return self.problem.values(X, conditions, (self.metric,))[self.metric].copy()
-
-    def __repr__(self) -> str:
-        return f"ProblemObjective({self.problem.name!r}, {self.metric!r}, fingerprint={self.problem.fingerprint()!r})"
-
-
-class ProblemColumns:
-    """Batched ``F(X, conditions=None) -> (n, k)``: metrics or constraints of a problem as columns (picklable)."""
-
-    def __init__(self, problem: Problem, keys: tuple[str, ...]):
-        self.problem, self.keys = problem, tuple(keys)
-
-    def __call__(self, X, conditions: dict | None = None) -> np.ndarray:
-        v = self.problem.values(X, conditions, self.keys)
-        return np.column_stack([v[k] for k in self.keys])
-
-    def __repr__(self) -> str:
-        return f"ProblemColumns({self.problem.name!r}, {self.keys!r})"
-
-
-def _same_batch(last: tuple, X: np.ndarray, rows: dict | None) -> bool:
-    lx, lrows = last[0], last[1]
-    if lx.shape != X.shape or not np.array_equal(lx, X):
-        return False
-    if lrows is None or rows is None:
-        return lrows is None and rows is None
-    return lrows.keys() == rows.keys() and all(np.array_equal(lrows[k], rows[k]) for k in rows)
 
 
 __all__ = ["NoFeasibleDesign", "Problem", "ProblemColumns", "ProblemObjective", "ReportEntry"]

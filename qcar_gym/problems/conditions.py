@@ -188,10 +188,20 @@ class ConditionSpace:
     def grid(self, levels: dict[str, int] | int = 5) -> dict[str, np.ndarray]:
         """Full-factorial grid: ``levels`` equally spaced values of each continuous condition (ends included; an
         int for all, or ``{name: count}``) times every choice of each categorical one. Rows vary the last name
-        fastest."""
-        counts = {name: levels for name in self.names} if isinstance(levels, (int, np.integer)) else dict(levels)
+        fastest. A count for a categorical condition, an unknown name or a count that is not a positive integer
+        raises ``ValueError``."""
+        if isinstance(levels, (int, np.integer)) and not isinstance(levels, (bool, np.bool_)):
+            counts = {name: levels for name, b in zip(self.names, self.bounds) if not _is_categorical(b)}
+        elif isinstance(levels, dict):
+            counts = dict(levels)
+        else:
+            raise ValueError(f"levels must be a positive integer or {{name: count}}, got {levels!r}")
         for name in counts:
             self._known(name)
+            if self.is_categorical(name):
+                raise ValueError(f"levels[{name!r}]: condition {name!r} is categorical (choices "
+                                 f"{list(self.ranges[name])}): a grid takes every choice; narrow them with "
+                                 f"restrict({name}=(...))")
         axes = []
         for name, b in zip(self.names, self.bounds):
             if _is_categorical(b):

@@ -63,6 +63,10 @@ class Sampling:
                 raise ValueError(f"sampling {name} must be an integer >= {1 if name == 'n' else 0}, got {v!r}")
         if isinstance(self.levels, dict):
             object.__setattr__(self, "levels", tuple(sorted(self.levels.items())))
+        for name, k in self.levels:
+            if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 1:
+                raise ValueError(f"sampling levels[{name!r}] must be a positive integer (values of that condition), "
+                                 f"got {k!r}")
 
     def conditions(self, space: ConditionSpace) -> dict[str, np.ndarray]:
         """The conditions this sampling picks from ``space``."""

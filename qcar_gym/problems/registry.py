@@ -75,6 +75,14 @@ def register_problem(name: str, entry_point: str | Callable, *, description: str
     _REGISTRY[name] = ProblemSpec(name, entry_point, description)
 
 
+def unregister_problem(name: str) -> None:
+    """Forget a registered problem (a plugin reloaded, a test's own problem); ``ValueError`` for an unknown name."""
+    if name not in _REGISTRY:
+        raise ValueError(f"problem {name!r} is not registered; registered: {list(_REGISTRY)}")
+    del _REGISTRY[name]
+    _SPACES.pop(name, None)
+
+
 def _load_entry_points() -> None:
     global _ENTRY_POINTS_LOADED
     if _ENTRY_POINTS_LOADED:
@@ -155,4 +163,4 @@ register_problem("robust", "qcar_gym.problems.robust.problem:make_robust_problem
                  description="a base problem's metrics over a driver-mass distribution (mean or worst case)")
 
 __all__ = ["ENTRY_POINT_GROUP", "ProblemSpec", "condition_space", "make_problem", "problem_names", "problem_spec",
-           "reference_for", "register_problem"]
+           "reference_for", "register_problem", "unregister_problem"]

@@ -24,15 +24,20 @@ def read_package_json(name: str) -> dict:
 
 
 def atomic_write_bytes(path: str | pathlib.Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then ``os.replace``."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then ``os.replace``. A write that
+    fails (a full disk, an interruption) removes its temporary file and leaves ``path`` as it was."""
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def atomic_write_text(path: str | pathlib.Path, text: str) -> None:
@@ -44,13 +49,10 @@ def atomic_savefig(fig, path: str | pathlib.Path, **kwargs) -> None:
     """Save a matplotlib figure to ``path`` atomically (format from the suffix).
 
     The project's figures are made at the resolution they are saved at (``plt.subplots(..., dpi=d)``, saved with
-    ``dpi=d``): ``tight_layout`` and saving then share one renderer and its text measurements (10-20 % of a
-    figure's CPU time: ``qcar ride``'s three, measured side by side).
-
+    ``dpi=d``): ``tight_layout`` and saving then share one renderer and its text measurements.
     ``fig.tight_layout()`` leaves a placeholder layout engine on the figure, and ``savefig`` runs a whole extra
     (non-rendering) draw before saving a figure that has any engine; the layout is already done, so the
-    placeholder is dropped first: the same bytes, and ``qcar ride``'s and ``qcar reproduce``'s eight figures took
-    3.9-4.9 CPU-s instead of 5.4-5.7 (four runs of each, interleaved, in a slow spell of the machine)."""
+    placeholder is dropped first (the same bytes, less time: docs/performance.md)."""
     _drop_placeholder_layout(fig)
     path = pathlib.Path(path)
     buf = io.BytesIO()

@@ -14,6 +14,8 @@ from experiments.infra.seeds import run_seed
 
 #: Test-set candidates drawn per needed condition before giving up on finding feasible ones.
 MAX_DRAWS_FACTOR = 4
+#: Checkpoints of the RL / per-condition curves: fractions of the budget (geometric, the last the whole budget).
+CURVE_FRACTIONS: tuple[float, ...] = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
 
 
 def track_key(spec: AmortisedSpec) -> str:
@@ -151,5 +153,10 @@ class HeldOutSet:
                 "penalty": self.penalty, "space": self.space.to_dict()}
 
 
-__all__ = ["HeldOutSet", "MAX_DRAWS_FACTOR", "draw_test_set", "held_out_definition", "held_out_rounds",
+def curve_point(test: HeldOutSet, evaluations: int, X: np.ndarray) -> dict:
+    r, ok = test.regret(X)
+    return {"evaluations": int(evaluations), "regret": r.tolist(), "feasible": ok.tolist()}
+
+
+__all__ = ["CURVE_FRACTIONS", "HeldOutSet", "curve_point", "MAX_DRAWS_FACTOR", "draw_test_set", "held_out_definition", "held_out_rounds",
            "method_definition", "solve_condition", "track_key"]

@@ -10,11 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from experiments.config.amortised import AmortisedSpec
-from experiments.tracks.amortised.held_out import HeldOutSet, method_definition, solve_condition
-
-#: Checkpoints of the RL / per-condition curves: fractions of the budget (geometric, the last the whole budget).
-CURVE_FRACTIONS: tuple[float, ...] = (1 / 16, 1 / 8, 1 / 4, 1 / 2, 1.0)
-
+from experiments.tracks.amortised.held_out import (CURVE_FRACTIONS, HeldOutSet, curve_point, method_definition,
+                                                   solve_condition)
 
 @dataclass(frozen=True)
 class Piece:
@@ -95,11 +92,6 @@ def piece_failure(piece: Piece, out_dir, exc: BaseException, tb: str | None) -> 
 
 
 # Methods -----------------------------------------------------------------------------------------------------
-def curve_point(test: HeldOutSet, evaluations: int, X: np.ndarray) -> dict:
-    r, ok = test.regret(X)
-    return {"evaluations": int(evaluations), "regret": r.tolist(), "feasible": ok.tolist()}
-
-
 def _optimise_one(test: HeldOutSet, method: str, each: int, i: int, seed: int, options: dict) -> dict:
     """A registered optimiser from scratch on test condition ``i`` with ``each`` evaluations of ``s(., c_i)``."""
     import optimizers
@@ -181,5 +173,5 @@ def _infeasible_cost(base) -> int:
     return 11 ** base.bounds.shape[0]
 
 
-__all__ = ["CURVE_FRACTIONS", "PIECE_ORDER", "Piece", "curve_point", "dataset_curve", "execute_piece",
+__all__ = ["PIECE_ORDER", "Piece", "dataset_curve", "execute_piece",
            "method_pieces", "per_condition_curve", "piece_failure"]

@@ -8,8 +8,7 @@ import numpy as np
 from qcar_gym.utils.extras import require
 
 from experiments.config.amortised import AmortisedSpec
-from experiments.tracks.amortised.held_out import HeldOutSet
-from experiments.tracks.amortised.pieces import CURVE_FRACTIONS, curve_point
+from experiments.tracks.amortised.held_out import CURVE_FRACTIONS, HeldOutSet, curve_point
 
 
 def run_rl(test: HeldOutSet, spec: AmortisedSpec, seed: int, options: dict) -> tuple[list, np.ndarray]:

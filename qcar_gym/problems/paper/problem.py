@@ -266,7 +266,8 @@ class PaperProblem(QuarterCarProblem):
         """The reference solver's evaluator: the metrics (with VDV only when asked) of its float ``(n, 4)`` points,
         which are pinned into the box already."""
         names = METRICS if vdv else tuple(k for k in METRICS if k != "VDV")
-        return lambda X: self.values(X, None, names)
+        # writable copies: values() hands out the read-only arrays it keeps, and the solver updates its own
+        return lambda X: {k: v.copy() for k, v in self.values(X, None, names).items()}
 
     def _reference_grid(self, grid: int, vdv: bool = True) -> GridValues:
         # every metric on the solver's grid, once per problem and grid size (a grid with VDV serves both kinds)

@@ -231,12 +231,6 @@ class RobustProblem(Problem):
         return RobustProblem(self.base.with_conditions(**conditions), self.distribution, self.statistic,
                              self.default_objective)
 
-    def _rows(self, conditions, n):
-        if conditions is not None:
-            raise ValueError("the robust problem takes no per-row conditions (its driver mass is integrated out); "
-                             "use with_conditions(...) for another road")
-        return None
-
     # Evaluation ---------------------------------------------------------------------------------------------
     def per_mass(self, X, masses=None) -> dict[str, np.ndarray]:
         """Every base metric and constraint of designs ``X`` (n, d) at each mass, ``(n, q)`` arrays (one batched
@@ -256,6 +250,15 @@ class RobustProblem(Problem):
         return {k: np.concatenate(v, axis=0) for k, v in out.items()}
 
     def _evaluate(self, X, conditions, names) -> dict[str, np.ndarray]:
+        if conditions is not None:  # per-row conditions (the base's, but its mass): one evaluation per distinct one
+            keys = list(zip(*(conditions[k].tolist() for k in self.condition_space.names)))
+            out: dict[str, np.ndarray] = {}
+            for key in dict.fromkeys(keys):
+                rows = np.array([k == key for k in keys])
+                part = self.with_conditions(**dict(zip(self.condition_space.names, key)))._evaluate(X[rows], None, names)
+                for k, v in part.items():
+                    out.setdefault(k, np.empty(X.shape[0]))[rows] = v
+            return out
         pm = self.per_mass(X)
         nq = self.weights.size
         out = {}

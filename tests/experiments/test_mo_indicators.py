@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from experiments.mo_report import checkpoints, hypervolume, igd_plus, indicator_curves, normalise
+from experiments.report.mo import checkpoints, hypervolume, igd_plus, indicator_curves, normalise
 
 
 def test_hypervolume_hand_case():

@@ -13,7 +13,8 @@ import pytest
 
 import qcar_gym
 from experiments import config as cfg
-from experiments import report, runner
+from experiments.report import figures, single, stats
+from tests.support import sweep as runner
 from qcar_gym.cli import main as qcar_main
 
 # Two ride problems (the default scenario, and a tight working space where about 4e-5 of the box is feasible, so
@@ -79,8 +80,8 @@ def test_ride_runs_use_the_constraints_and_the_constrained_reference(ride_sweep)
     for r in rows:
         assert r["error"] == "" and int(r["nfev"]) == 40
         tr = _trace(out, r)
-        x = np.array([float(r[k]) for k in ("k_c", "c_c", "k_s", "c_s")])
-        if r["road"] == "step":  # the paper problem: unconstrained as before
+        x = runner.design(r)
+        if r["kind"] == "paper":  # the paper problem: unconstrained as before
             assert r["feasible"] == "True" and float(r["violation"]) == 0.0
             assert (tr["violation"] == 0).all()
             continue
@@ -113,7 +114,7 @@ def test_ride_runs_use_the_constraints_and_the_constrained_reference(ride_sweep)
 def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep, tmp_path):
     out, _, rows = ride_sweep
     config = cfg.read_saved_config(out)
-    all_runs, failed = report.load_runs(config, out)
+    all_runs, failed = single.load_runs(config, out)
     assert not failed
     for name in ("AW_seat", "tight"):
         for opt, mr in all_runs[name].items():
@@ -121,8 +122,8 @@ def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep, 
             feasible = np.array([r["feasible"] == "True" for r in mine])
             np.testing.assert_array_equal(mr.feasible, feasible)
             assert np.isinf(mr.final_gap[~feasible]).all() and np.isfinite(mr.final_gap[feasible]).all()
-            for t in (1e2, *report.ERT_TARGETS):  # even the loosest target is never reached
-                assert (report.first_hits(mr.gaps, t)[~feasible] == 0).all()
+            for t in (1e2, *stats.ERT_TARGETS):  # even the loosest target is never reached
+                assert (stats.first_hits(mr.gaps, t)[~feasible] == 0).all()
             fracs = [float(np.mean(_trace(out, r)["violation"] == 0)) for r in mine]
             np.testing.assert_allclose(mr.feasible_frac, fracs)
     text = (out / "report.md").read_text()
@@ -139,7 +140,7 @@ def test_never_feasible_runs_reach_no_target_and_the_report_says_so(ride_sweep, 
     assert f"| AW_seat | constrained reference | {ref.x[0]:.6g} | {ref.x[1]:.6g} |" in text
     # the figures of the problem whose runs found (almost) nothing feasible: drawn (inf gaps left out), not a crash
     (tight,) = [p for p in config.problems if p.name == "tight"]
-    names = report._plot_problem(tight, all_runs["tight"], config.budget, tmp_path)
+    names = figures.plot_problem(tight, all_runs["tight"], config.budget, tmp_path)
     assert names == ["tight-convergence.png", "tight-ecdf.png"]
     for png in names:
         assert (tmp_path / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -164,16 +165,16 @@ def test_ride_problem_tables_are_validated_at_load(tmp_path):
     assert again.problems[0] == spec
     for bad, needle in [
         ({"problem": "rides", "objective": "AW_seat"}, r"problems\[0\]\.problem must be a registered problem"),
-        ({"problem": "ride", "objective": "HA"}, r"objective 'HA' is not an objective of problem 'ride'.*AW_seat"),
+        ({"problem": "ride", "objective": "HA"}, r"problems\[0\]: unknown objective 'HA' for problem 'ride'.*AW_seat"),
         ({"problem": "ride"}, r"problems\[0\]\.objective is required"),
-        ({"problem": "ride", "objective": "AW_seat", "road": "step"}, r"\['road'\] belong to the paper problem"),
-        ({"problem": "ride", "objective": "AW_seat", "roadclass": "C"}, r"unknown key\(s\) \['roadclass'\]"),
+        ({"problem": "ride", "objective": "AW_seat", "road": "step"}, r"problems\[0\]: unknown keyword\(s\) \['road'\]"),
+        ({"problem": "ride", "objective": "AW_seat", "roadclass": "C"}, r"unknown keyword\(s\) \['roadclass'\]"),
         ({"problem": "ride", "objective": "AW_seat", "road_class": "Z"}, r"problems\[0\]: road_class must be one of"),
         ({"problem": "ride", "objective": "AW_seat", "speed": -1.0}, r"speed must be a finite number > 0"),
         ({"problem": "ride", "objective": "AW_seat", "s_max": 0}, r"s_max must be a finite number > 0"),
         ({"problem": "ride", "objective": "AW_seat", "overrides": {"mass": 1.0}}, r"unknown keyword\(s\) \['mass'\]"),
         ({"objective": "AW_seat"}, r"unknown objective 'AW_seat'"),  # a paper table: paper objectives only
-        ({"objective": "HA", "road_class": "C"}, r"unknown key\(s\) \['road_class'\]"),
+        ({"objective": "HA", "road_class": "C"}, r"problems\[0\]: unknown parameter\(s\) \['road_class'\]"),
     ]:
         with pytest.raises(ValueError, match=needle):
             load(bad)
@@ -186,22 +187,22 @@ def test_objectives_override_adds_a_default_ride_problem():
     assert narrowed.problems[0].problem == "ride" and narrowed.problems[1].problem == "paper"
     extra = cfg.with_overrides(config, objectives=["DTL"])
     assert extra.problems[0].problem == "ride" and extra.problems[0].objective == "DTL"
-    with pytest.raises(ValueError, match=r"--objectives: unknown objective 'speed'"):
+    with pytest.raises(ValueError, match=r"--objectives: no registered problem has an objective 'speed'"):
         cfg.with_overrides(config, objectives=["speed"])
 
 
 def test_percentiles_keep_inf():
     v = np.array([[1.0, math.inf], [3.0, math.inf], [math.inf, math.inf]])
-    np.testing.assert_array_equal(report.percentiles(v, 50, axis=0), [3.0, math.inf])
-    np.testing.assert_array_equal(report.percentiles(np.array([1.0, 2.0, math.inf]), [25, 50, 75]),
+    np.testing.assert_array_equal(stats.percentiles(v, 50, axis=0), [3.0, math.inf])
+    np.testing.assert_array_equal(stats.percentiles(np.array([1.0, 2.0, math.inf]), [25, 50, 75]),
                                   [1.5, 2.0, math.inf])
     finite = np.random.default_rng(0).random((7, 3))
-    np.testing.assert_array_equal(report.percentiles(finite, [25, 50, 75], axis=0),
+    np.testing.assert_array_equal(stats.percentiles(finite, [25, 50, 75], axis=0),
                                   np.percentile(finite, [25, 50, 75], axis=0))
 
 
 def test_ioh_export_of_a_ride_sweep_counts_only_feasible_evaluations(ride_sweep, tmp_path):
-    from experiments import ioh_export
+    from experiments.report import ioh as ioh_export
 
     out, _, rows = ride_sweep
     config = cfg.read_saved_config(out)

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from experiments.amortised import HeldOutSet, dataset_curve, held_out_rounds, read_method, run_amortised, track_dir
+from experiments.tracks.amortised.held_out import HeldOutSet, held_out_rounds
+from experiments.tracks.amortised.pieces import dataset_curve
+from experiments.tracks.amortised.track import read_method, run_amortised, track_dir
 from experiments.config import config_from_dict
 
 # Two held-out conditions and K = 1 training condition: each one a constrained reference solve (0.5 s CPU); nested
@@ -129,7 +131,7 @@ def test_seeds_reproducible_and_test_set_fixed(tiny_run, tmp_path):
 
 
 def test_report_section(tiny_run):
-    from experiments.amortised_report import amortised_section
+    from experiments.report.amortised import amortised_section
 
     lines = amortised_section(tiny_run, tiny_run.out)
     text = "\n".join(lines)

@@ -1,4 +1,5 @@
-"""The benchmark runner and report (experiments/): config, seeds, files, resume, failures, Dask, report."""
+"""The single-objective sweep end to end (experiments/tracks/single.py on the shared infrastructure): seeds, files,
+resume, failures, the pool, Dask, the report."""
 
 from __future__ import annotations
 
@@ -6,14 +7,18 @@ import csv
 import json
 import math
 import pathlib
-import tomllib
 
 import numpy as np
 import pytest
 
-from experiments import cli, report, runner
+from experiments import cli
 from experiments import config as cfg
+from experiments.infra.seeds import run_seed, stable_int
+from experiments.report import stats
+from experiments.report.single import write_report
+from experiments.tracks.single import SingleTrack
 from qcar_gym.cli import main as qcar_main
+from tests.support import sweep as runner
 
 TINY = """
 [experiment]
@@ -86,72 +91,6 @@ def tiny_sweep(tmp_path_factory):
     return path, out, status
 
 
-# Config -----------------------------------------------------------------------------------------------------------
-def test_default_config_covers_the_papers_comparison():
-    config, text = cfg.load_config(None)
-    paper = [p for p in config.problems if p.problem == "paper"]
-    assert {p.objective for p in paper} == {"mixed", "HA", "CF", "SD", "TD"}
-    assert all(p.road == "step" for p in paper)
-    # and one constrained ride problem (issue 8): AW_seat, class C, 25 m/s
-    (ride,) = [p for p in config.problems if p.problem != "paper"]
-    sc = ride.make().scenario
-    assert (ride.problem, ride.objective, sc.road_class, sc.speed, sc.s_max) == ("ride", "AW_seat", "C", 25.0, 0.035)
-    assert {o.method for o in config.optimizers} == {"ga", "cmaes", "de", "rl", "random"}
-    assert config.seeds == 15
-    assert tomllib.loads(text)["experiment"]["budget"] == config.budget
-
-
-@pytest.mark.parametrize("text, needle", [
-    ("[experiment]\nbudgett = 3\n", "budgett"),
-    ("[experiment]\n[[problems]]\nobjective = 'mixed'\ncolour = 1\n", "colour"),
-    ("[[problems]]\nobjective = 'mixed'\n[[optimizers]]\nname = 'random'\nflavour = 2\n", "flavour"),
-    ("[extra]\n", "extra"),
-])
-def test_unknown_keys_are_named(text, needle):
-    with pytest.raises(ValueError, match=needle):
-        cfg.config_from_dict(tomllib.loads(text))
-
-
-@pytest.mark.parametrize("data, needle", [
-    ({"experiment": {"budget": 0}}, "budget"),
-    ({"experiment": {"seeds": 2.5}}, "seeds"),
-    ({"experiment": {"master_seed": -1}}, "master_seed"),
-    ({"problems": [{"objective": "comfort"}]}, "comfort"),
-    ({"problems": [{"objective": "HA", "road": "cobbles"}]}, "cobbles"),
-    ({"problems": [{"objective": "HA", "overrides": {"mass": 3}}]}, "mass"),
-    ({"problems": [{"objective": "HA"}, {"objective": "HA"}], "optimizers": [{"name": "random"}]}, "duplicates"),
-    ({"problems": [{"objective": "HA"}], "optimizers": [{"name": "simplex"}]}, "simplex"),
-    ({"problems": [{"objective": "HA"}], "optimizers": [{"name": "a/b", "method": "random"}]}, "a/b"),
-])
-def test_bad_values_raise_with_field_and_value(data, needle):
-    with pytest.raises(ValueError, match=needle):
-        cfg.config_from_dict(data)
-
-
-def test_config_round_trips_through_plain_data():
-    data = {"experiment": {"budget": 30, "seeds": 3},
-            "problems": [{"objective": "J_mixed"},
-                         {"objective": "HA", "road": "bump", "road_kwargs": {"height": 0.03},
-                          "overrides": {"m": 80.0, "bounds": [[2500, 20000], [131.59, 1649.3], [8000, 24000],
-                                                              [490, 1470]]}}],
-            "optimizers": [{"name": "de-rand", "method": "de", "options": {"strategy": "rand1bin"}}]}
-    c = cfg.config_from_dict(data)
-    assert c.problems[0].name == "mixed" and c.problems[1].name == "HA-bump"
-    assert c.problems[1].make().params.m == 80.0
-    assert c.optimizers[0].kwargs == {"strategy": "rand1bin"}
-    assert cfg.config_from_dict(json.loads(json.dumps(c.to_dict()))) == c
-
-
-def test_overrides_narrow_and_extend():
-    config, _ = cfg.load_config(None)
-    c = cfg.with_overrides(config, optimizers=["random", "de"], objectives=["HA", "SMA"], seeds=3, budget=40)
-    assert [o.name for o in c.optimizers] == ["random", "de"]
-    assert [p.objective for p in c.problems] == ["HA", "SMA"]
-    assert (c.seeds, c.budget) == (3, 40)
-    with pytest.raises(ValueError, match="nelder"):
-        cfg.with_overrides(config, optimizers=["nelder"])
-
-
 # Seeds ------------------------------------------------------------------------------------------------------------
 def test_seeds_are_keyed_by_labels_not_positions():
     a = cfg.config_from_dict({"experiment": {"seeds": 3}, "problems": [{"objective": "HA"}],
@@ -162,9 +101,9 @@ def test_seeds_are_keyed_by_labels_not_positions():
     assert all(seeds_b[k] == v for k, v in seeds_a.items())
     assert len(set(seeds_b.values())) == len(seeds_b)  # all distinct
     # the documented derivation, recomputed independently of run_seed's code path
-    ss = np.random.SeedSequence(a.master_seed, spawn_key=(runner._stable_int("HA"), runner._stable_int("de"), 2))
+    ss = np.random.SeedSequence(a.master_seed, spawn_key=(stable_int("HA"), stable_int("de"), 2))
     assert seeds_a[("de", 2)] == int(ss.generate_state(1, dtype=np.uint64)[0]) >> 1
-    assert runner.run_seed(a.master_seed + 1, "HA", "de", 2) != seeds_a[("de", 2)]
+    assert run_seed(a.master_seed + 1, "HA", "de", 2) != seeds_a[("de", 2)]
 
 
 # End to end -------------------------------------------------------------------------------------------------------
@@ -179,7 +118,7 @@ def test_tiny_sweep_writes_summary_traces_metadata_and_report(tiny_sweep):
     for r in rows:
         assert r["error"] == "" and int(r["nfev"]) == 60
         prob = qcar_gym.make_problem("paper")
-        x = np.array([float(r[k]) for k in ("k_c", "c_c", "k_s", "c_s")])
+        x = runner.design(r)
         # best f agrees with an independent evaluation of the saved best design
         assert float(r["best_f"]) == pytest.approx(float(prob.objective(r["objective"])(x)[0]), rel=1e-12)
         f_ref = prob.reference(r["objective"]).fun
@@ -198,6 +137,7 @@ def test_tiny_sweep_writes_summary_traces_metadata_and_report(tiny_sweep):
     # --no-figures: no figure drawn or linked (figures: tests/test_report_stats.py)
     assert not list(out.glob("*.png")) and ".png" not in text
     assert "| Classic lower | classic | 2500 | 131.59 | 16000 | 980 |" in text
+    assert all(r["kind"] == "paper" for r in rows)
 
 
 def test_resume_skips_finished_and_completes_identically(tiny_sweep, tmp_path):
@@ -304,29 +244,29 @@ def test_dask_tcp_cluster_with_threads_and_rl_matches_in_process(tmp_path):
 def test_ert_and_first_hits_on_hand_made_traces():
     gaps = np.array([[1.0, 0.5, 0.05, 0.05], [1.0, 1.0, 1.0, 1.0], [0.08, 0.01, 0.01, 0.01]])
     nfev = np.array([4, 3, 4])  # the second run stopped after 3 evaluations (held afterwards)
-    np.testing.assert_array_equal(report.first_hits(gaps, 0.1), [3, 0, 1])
-    e, n = report.ert(gaps, nfev, 0.1)
+    np.testing.assert_array_equal(stats.first_hits(gaps, 0.1), [3, 0, 1])
+    e, n = stats.ert(gaps, nfev, 0.1)
     assert n == 2 and e == pytest.approx((3 + 3 + 1) / 2)
-    e, n = report.ert(gaps, nfev, 1e-3)
+    e, n = stats.ert(gaps, nfev, 1e-3)
     assert n == 0 and math.isinf(e)
 
 
 def test_ecdf_counts_run_target_pairs():
     gaps = np.array([[10.0, 1e-3], [1e-9, 1e-9]])
     targets = np.array([1e-8, 1e-2, 1.0])
-    np.testing.assert_allclose(report.ecdf(gaps, targets), [(0 + 3) / 6, (2 + 3) / 6])
+    np.testing.assert_allclose(stats.ecdf(gaps, targets), [(0 + 3) / 6, (2 + 3) / 6])
 
 
 def test_rank_sum_separates_and_ties():
     a = np.arange(10.0)
-    assert report.rank_sum(a, a + 100.0) < 1e-3
-    assert report.rank_sum(a, a[::-1]) == pytest.approx(1.0)
+    assert stats.rank_sum(a, a + 100.0) < 1e-3
+    assert stats.rank_sum(a, a[::-1]) == pytest.approx(1.0)
 
 
 def test_fixed_budgets():
-    assert report.budgets_for(2000) == [50, 100, 200, 500, 1000, 2000]
-    assert report.budgets_for(300) == [50, 100, 200, 300]
-    assert report.budgets_for(20) == [20]
+    assert stats.budgets_for(2000) == [50, 100, 200, 500, 1000, 2000]
+    assert stats.budgets_for(300) == [50, 100, 200, 300]
+    assert stats.budgets_for(20) == [20]
 
 
 def test_report_command_rewrites_report(tiny_sweep, capsys):
@@ -367,11 +307,12 @@ def _dead_worker_sweep(tiny_sweep, tmp_path, monkeypatch, seeds: int) -> None:
     the worker of the (mixed, random, seed 0) run dying: that run alone fails; every other run, in the pool or on
     a fresh worker that took the dead one's place, gives the in-process row. Random search only: importing cma
     costs each spawned worker 1.5 s CPU."""
-    from a_workers import execute_or_die  # pickled by name: the workers import that light module
+    from tests.support.workers import VICTIM_ENV, single_or_die  # pickled by name: workers import that light module
 
     config = cfg.load_config(_write(tmp_path, TINY, tmp_path / "out"))[0]
     config = cfg.with_overrides(config, optimizers=["random"], seeds=seeds)
-    monkeypatch.setattr(runner, "execute_run", execute_or_die)
+    monkeypatch.setattr(SingleTrack, "execute", staticmethod(single_or_die))
+    monkeypatch.setenv(VICTIM_ENV, "mixed/random/seed-000")
     res = runner.run_sweep(config, jobs=2, progress=False)
     rows = _rows(tmp_path / "out")
     failed = [r for r in rows if r["error"]]
@@ -418,15 +359,16 @@ name = "random"
 
 def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, monkeypatch):
     import qcar_gym
-    import qcar_gym.problems.paper.problem as problem_module
+    from qcar_gym.problems import store
+    from qcar_gym.problems.paper.problem import PaperProblem
 
-    # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/test_reference.py and
-    # tests/test_problem.py check that): the solver is replaced by a counted stand-in that "solves" each objective
-    # at the classic lower design (1 evaluation instead of ~1.5 CPU-s of grid and polishing). Its results go to a
-    # memo of this test only (set back afterwards), so no later test sees them.
+    # This checks where an off-cache optimum is kept and who reads it, not the solver (tests/problems checks
+    # that): the solver is replaced by a counted stand-in that "solves" each objective at the classic lower design
+    # (1 evaluation instead of ~1.5 CPU-s of grid and polishing). Its results go to a memo of this test only (set
+    # back afterwards), so no later test sees them.
     from qcar_gym.references.solver import ReferenceResult
 
-    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(store, "_SOLVED", {})
     solves = []
 
     def stand_in(self, names, **kwargs):
@@ -434,7 +376,7 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
         x = self.classic["lower"]
         return {k: ReferenceResult(x=x, fun=float(self.objective(k)(x)[0]), nfev=1) for k in names}
 
-    monkeypatch.setattr(problem_module.Problem, "solve_references", stand_in)
+    monkeypatch.setattr(PaperProblem, "solve_references", stand_in)
     out = tmp_path / "out"
     config = cfg.load_config(_write(tmp_path, OVERRIDDEN, out))[0]
     runner.run_sweep(config, progress=False)
@@ -447,26 +389,27 @@ def test_references_off_the_package_cache_are_solved_once_and_shared(tmp_path, m
     assert sd["fun"] == pytest.approx(prob.reference("SD").fun, rel=1e-12)
     assert sd["fun"] == pytest.approx(float(prob.objective("SD")(np.array(sd["x"]))[0]), rel=1e-12)
     # A fresh process (a worker) knows nothing and must not solve again: it reads references.json.
-    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(store, "_SOLVED", {})
 
     def no_solving(self, name, **kwargs):
         raise AssertionError(f"reference of {name!r} solved again")
 
-    monkeypatch.setattr(problem_module.Problem, "solve_reference", no_solving)
+    monkeypatch.setattr(PaperProblem, "_solve_reference", no_solving)
     solves.clear()
     row = runner.execute_run(runner.plan_runs(config)[0], out)
     assert row["error"] is None and row["f_ref"] == saved[prob.fingerprint()]["SD"]["fun"]
     assert solves == []  # nothing solved through solve_references either
     # and so does the report (tables only: figures are tested elsewhere): its reference row is the saved optimum
-    text = report.write_report(out, figures=False).read_text()
+    text = write_report(out, figures=False).read_text()
     assert f"| SD | reference optimum | {sd['x'][0]:.6g} | {sd['x'][1]:.6g} |" in text
 
 
 def test_report_table1_gives_metric_units(tiny_sweep):
     """Units derived from the definitions: HA = 1/2 int a^2 dt [(m/s^2)^2 s], SD = 1/2 int z^2 dt [m^2 s],
-    VDV = (int a^4 dt)^(1/4) [(m^4 s^-8 s)^(1/4)]; CF and J_mixed are ratios."""
+    VDV = (int a^4 dt)^(1/4) [(m^4 s^-8 s)^(1/4)]; CF and J_mixed are ratios (unit 1, as every dimensionless
+    quantity of the package)."""
     _, out, _ = tiny_sweep
     header = next(line for line in (out / "report.md").read_text().splitlines() if line.startswith("| row |"))
-    for cell in ("k_c [N/m]", "HA [m²/s³]", "CF [-]", "SD [m²·s]", "TD [m²·s]", "SMA [m²/s³]", "VDV [m/s^1.75]",
-                 "J_mixed [-]"):
+    for cell in ("k_c [N/m]", "HA [m²/s³]", "CF [1]", "SD [m²·s]", "TD [m²·s]", "SMA [m²/s³]", "VDV [m/s^1.75]",
+                 "J_mixed [1]"):
         assert f"| {cell} |" in header or header.endswith(f"| {cell} |")

@@ -8,10 +8,10 @@ import pickle
 
 import pytest
 
-from experiments import amortised
-from experiments.amortised import read_method, run_amortised, track_dir
-from experiments.amortised_report import amortised_section
 from experiments.config import config_from_dict
+from experiments.report.amortised import amortised_section
+from experiments.tracks.amortised import held_out, pieces, track
+from experiments.tracks.amortised.track import method_path, read_method, run_amortised, track_dir
 
 # The test set of tests/test_amortised.py (same name, ranges, size and master seed: the same two conditions, so in
 # one pytest process the in-process runs here find their optima solved; spawned workers solve them again). A fixed
@@ -55,8 +55,8 @@ def test_pieces_and_their_results_cross_a_process_boundary_unchanged(tmp_path, m
     """What the pool adds to --jobs 1: each piece goes to a worker pickled, runs there by name, and its result
     comes back pickled. With that boundary in this process, the track's files equal a plain --jobs 1 run's. (The
     spawned pool: test_jobs_1_and_2_give_the_same_results, slow; the pool code it shares with the sweep -- a dead
-    worker, SIGTERM -- tests/test_experiments.py and tests/test_sweep_faults.py.)"""
-    real = amortised.execute_piece
+    worker, SIGTERM -- tests/experiments/test_bench.py and test_faults.py.)"""
+    real = pieces.execute_piece
     assert pickle.loads(pickle.dumps(real)) is real
     kinds = []
 
@@ -66,7 +66,7 @@ def test_pieces_and_their_results_cross_a_process_boundary_unchanged(tmp_path, m
 
     plain = _config(tmp_path / "plain", test_size=1, methods=["random"])
     assert run_amortised(plain, progress=False, jobs=1) == 0
-    monkeypatch.setattr(amortised, "execute_piece", across)
+    monkeypatch.setattr(track, "execute_piece", across)
     crossed = _config(tmp_path / "crossed", test_size=1, methods=["random"])
     assert run_amortised(crossed, progress=False, jobs=1) == 0
     assert {"solve", "optimise"} <= set(kinds)
@@ -80,7 +80,7 @@ def test_jobs_1_and_2_give_the_same_results(tmp_path_factory):
     about 1 s CPU to start and 0.5 s to import the solver's scipy.optimize); pieces spread over two workers:
     test_jobs_1_and_2_give_the_same_results_on_two_workers and the RL variant (slow)."""
     one, _ = _same_for_jobs_1_and_2(tmp_path_factory, test_size=1, methods=["random"])
-    assert len(_files(one)["records"]["random"]["curve"]) == len(amortised.CURVE_FRACTIONS)
+    assert len(_files(one)["records"]["random"]["curve"]) == len(held_out.CURVE_FRACTIONS)
 
 
 @pytest.mark.slow
@@ -88,7 +88,7 @@ def test_jobs_1_and_2_give_the_same_results_on_two_workers(tmp_path_factory):
     """Two conditions and two methods: the pieces of each method spread over both workers. (Its one-worker
     variant, test_jobs_1_and_2_give_the_same_results, runs the same pool code.)"""
     one, _ = _same_for_jobs_1_and_2(tmp_path_factory)
-    assert len(_files(one)["records"]["de"]["curve"]) == len(amortised.CURVE_FRACTIONS)
+    assert len(_files(one)["records"]["de"]["curve"]) == len(held_out.CURVE_FRACTIONS)
 
 
 @pytest.mark.slow
@@ -103,34 +103,35 @@ def test_a_rerun_reuses_the_test_set_and_the_finished_methods(tmp_path, monkeypa
     assert run_amortised(one, progress=False, jobs=1) == 0
     spec = one.amortised[0]
     before = _files(one)
-    kept = amortised.method_path(one.out, spec, "de", 0).read_text()
-    amortised.method_path(one.out, spec, "random", 0).unlink()
+    kept = method_path(one.out, spec, "de", 0).read_text()
+    method_path(one.out, spec, "random", 0).unlink()
 
     def no_solving(*args, **kwargs):
         raise AssertionError("the saved test set should have been reused")
 
-    monkeypatch.setattr(amortised, "solve_condition", no_solving)
+    monkeypatch.setattr(held_out, "solve_condition", no_solving)
+    monkeypatch.setattr(pieces, "solve_condition", no_solving)
     assert run_amortised(one, progress=False, jobs=1) == 0
-    assert amortised.method_path(one.out, spec, "de", 0).read_text() == kept  # not run again
+    assert method_path(one.out, spec, "de", 0).read_text() == kept  # not run again
     assert _files(one) == before
 
 
 def test_an_interrupted_track_keeps_the_methods_it_finished(tmp_path, monkeypatch):
     cfg = _config(tmp_path, methods=["de", "random"])
     spec = cfg.amortised[0]
-    real = amortised._optimise_one
+    real = pieces._optimise_one
 
     def interrupt_random(test, method, *args):
         if method == "random":
             raise KeyboardInterrupt
         return real(test, method, *args)
 
-    monkeypatch.setattr(amortised, "_optimise_one", interrupt_random)
+    monkeypatch.setattr(pieces, "_optimise_one", interrupt_random)
     with pytest.raises(KeyboardInterrupt):
         run_amortised(cfg, progress=False, jobs=1)
     done = read_method(cfg.out, spec, "de", 0, cfg.master_seed)
     assert done is not None and done["error"] is None
-    assert not amortised.method_path(cfg.out, spec, "random", 0).exists()
+    assert not method_path(cfg.out, spec, "random", 0).exists()
 
 
 def test_jobs_must_be_a_positive_integer(tmp_path):

@@ -8,8 +8,9 @@ import tomllib
 import numpy as np
 import pytest
 
-from experiments.mo_runner import mo_config_from_dict, plan_mo_runs, read_mo_trace
-from experiments.runner import run_seed
+from experiments.config.mo import mo_config_from_dict
+from experiments.tracks.mo import plan_mo_runs, read_mo_trace
+from experiments.infra.seeds import run_seed
 from qcar_gym.cli import main
 
 CONFIG = """
@@ -117,7 +118,7 @@ def test_mo_runs_cross_a_process_boundary_unchanged(mo_sweep, tmp_path):
     """What --jobs 2 adds: each run goes pickled to a spawned worker that runs execute_mo_run by name and writes
     the run's files. Here in this process, each unpickled run writes the in-process sweep's trace (the spawned pool
     itself: the slow test below)."""
-    from experiments.mo_runner import execute_mo_run
+    from experiments.tracks.mo import execute_mo_run
 
     out, cfg, status, traces = mo_sweep
     assert status == 0 and pickle.loads(pickle.dumps(execute_mo_run)) is execute_mo_run
@@ -169,8 +170,8 @@ def test_constrained_front_needs_methods_that_handle_constraints(tmp_path, capsy
 
 def test_constrained_front_records_violation_and_scores_only_feasible_designs(tmp_path):
     import qcar_gym
-    from experiments.mo_report import indicator_curves, normalise
-    from qcar_gym.references.pareto import reference_front
+    from experiments.report.mo import indicator_curves, normalise
+    from qcar_gym.problems.fronts import reference_front
 
     out = tmp_path / "out"
     cfg = tmp_path / "mo.toml"

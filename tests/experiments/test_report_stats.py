@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from experiments import report
-from experiments.report import MethodRuns, bootstrap_median_ci, holm, mean_ranks
+from experiments.report import stats, tables
+from experiments.report.stats import MethodRuns, bootstrap_median_ci, holm, mean_ranks
 
 
 def test_holm_against_a_hand_computed_example():
@@ -57,20 +57,20 @@ def test_mean_ranks_and_aggregated_ecdf_by_hand():
     # p1 medians a 1.5, b 0.15, c 1.5 -> ranks a 2.5, b 1, c 2.5; p2 tie a, b -> 1.5 each
     assert mr["a"] == (pytest.approx(2.0), {"p1": 2.5, "p2": 1.5})
     assert mr["b"][0] == pytest.approx(1.25) and mr["c"] == (2.5, {"p1": 2.5})
-    table = report.mean_rank_table(runs)
+    table = tables.mean_rank_table(runs)
     assert table.index("| b |") < table.index("| a |") < table.index("| c |")
-    agg = report.aggregated_ecdf(runs, "a")
-    expected = (report.ecdf(runs["p1"]["a"].gaps) + report.ecdf(runs["p2"]["a"].gaps)) / 2
+    agg = stats.aggregated_ecdf(runs, "a")
+    expected = (stats.ecdf(runs["p1"]["a"].gaps) + stats.ecdf(runs["p2"]["a"].gaps)) / 2
     np.testing.assert_allclose(agg, expected)
-    assert report.aggregated_ecdf(runs, "zzz") is None
+    assert stats.aggregated_ecdf(runs, "zzz") is None
 
 
 def test_rank_sum_table_shows_holm_adjusted_values():
     runs = {"a": _mr("a", np.arange(8.0)), "b": _mr("b", np.arange(8.0) + 100), "c": _mr("c", np.arange(8.0) + 0.5)}
-    text = report.rank_sum_table(runs)
-    p_ab = report.rank_sum(runs["a"].final_gap, runs["b"].final_gap)
-    p_ac = report.rank_sum(runs["a"].final_gap, runs["c"].final_gap)
-    p_bc = report.rank_sum(runs["b"].final_gap, runs["c"].final_gap)
+    text = tables.rank_sum_table(runs)
+    p_ab = stats.rank_sum(runs["a"].final_gap, runs["b"].final_gap)
+    p_ac = stats.rank_sum(runs["a"].final_gap, runs["c"].final_gap)
+    p_bc = stats.rank_sum(runs["b"].final_gap, runs["c"].final_gap)
     adj = holm([p_ab, p_ac, p_bc])
     assert f"{p_ab:.2g} ({adj[0]:.2g})" in text and f"{p_ac:.2g} ({adj[1]:.2g})" in text
 
@@ -79,8 +79,8 @@ def test_report_has_ci_holm_and_aggregate_sections(tmp_path, capsys):
     """Also the one test of the single-objective report WITH its figures (``qcar report`` draws them by default;
     the other sweep tests pass ``--no-figures``): each problem's convergence and ECDF plots and the aggregate ECDF
     are PNG files linked from report.md."""
-    from experiments import runner
     from experiments.config import config_from_dict
+    from tests.support import sweep as runner
     from qcar_gym.cli import main as qcar_main
 
     out = tmp_path / "out"

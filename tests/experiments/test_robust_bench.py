@@ -12,7 +12,7 @@ import pytest
 
 import qcar_gym
 from experiments import config as cfg
-from experiments import runner
+from tests.support import sweep as runner
 from qcar_gym.cli import main as qcar_main
 from qcar_gym.problems.robust.problem import MassDistribution
 
@@ -62,7 +62,7 @@ def test_robust_runs_end_to_end_with_the_gap_of_the_best_feasible_value(robust_s
     f_ref = prob.reference("AW_seat_mean").fun
     for r in rows:
         assert r["error"] == "" and int(r["nfev"]) == 30
-        assert r["problem"] == r["objective"] == "AW_seat_mean" and r["road"] == "iso8608"
+        assert r["problem"] == r["objective"] == "AW_seat_mean" and r["kind"] == "robust"
         tr = runner.read_trace(out / "runs" / r["problem"] / r["optimizer"] / "seed-000.npz")
         # every evaluation recomputed from the saved designs by a problem built here
         np.testing.assert_allclose(tr["f"], prob.evaluate(tr["X"])["AW_seat_mean"], rtol=1e-12)
@@ -70,7 +70,7 @@ def test_robust_runs_end_to_end_with_the_gap_of_the_best_feasible_value(robust_s
         ok = tr["violation"] == 0
         assert not ok.all()  # infeasible evaluations occur: the constraints matter in this sweep
         assert float(r["f_ref"]) == f_ref
-        x = np.array([float(r[k]) for k in ("k_c", "c_c", "k_s", "c_s")])
+        x = runner.design(r)
         if ok.any():
             best = tr["f"][ok].min()
             assert r["feasible"] == "True" and float(r["best_f"]) == best >= f_ref
@@ -105,21 +105,21 @@ def test_robust_tables_are_validated_at_load(tmp_path):
     again = cfg.config_from_dict(json.loads(json.dumps(load(spec.to_dict()).to_dict())))
     assert again.problems[0] == spec
     paper = load({"problem": "robust", "base": "paper", "objective": "HA", "road": "bump"}).problems[0]
-    assert not paper.constrained and paper.road == "bump" and paper.make().base.road.__class__.__name__ == "BumpRoad"
+    assert not paper.constrained and paper.make().base.road.__class__.__name__ == "BumpRoad"
     for bad, needle in [
         ({"problem": "robust", "objective": "AW_seat", "statistic": "median"}, r"problems\[0\]: statistic must be"),
-        ({"problem": "robust", "objective": "AW_seat", "base": "robust"}, r"problems\[0\]\.base must be one of"),
+        ({"problem": "robust", "objective": "AW_seat", "base": "robust"}, r"problems\[0\]: the base of a robust problem"),
         ({"problem": "robust", "objective": "AW_seat", "distribution": "triangular"}, "distribution kind must be"),
         ({"problem": "robust", "objective": "AW_seat", "distribution": {"low": 50}},
-         r"unknown key\(s\) \['low'\] in problems\[0\]\.distribution"),
+         r"problems\[0\]: unknown distribution key\(s\) \['low'\]"),
         ({"problem": "robust", "objective": "AW_seat", "distribution": {"lo": "50"}},
-         r"problems\[0\]\.distribution\.lo must be of type float"),
+         r"problems\[0\]: mass distribution lo must be a finite number"),
         ({"problem": "robust", "objective": "AW_seat", "distribution": {"lo": 40.0}}, r"lo, hi\] = \[40.0"),
-        ({"problem": "robust", "objective": "AW_seat", "distribution": 3}, r"problems\[0\]\.distribution must be"),
+        ({"problem": "robust", "objective": "AW_seat", "distribution": 3}, r"problems\[0\]: distribution must be"),
         ({"problem": "robust", "objective": "AW_seat", "overrides": {"m": 80.0}}, "m is not a keyword"),
-        ({"problem": "robust", "objective": "AW_seat", "road": "bump"}, r"\['road'\] belong to the paper problem"),
-        ({"problem": "robust", "objective": "CF"}, r"objective 'CF' is not an objective of problem 'robust'"),
-        ({"problem": "robust", "objective": "AW_seat", "speed": "fast"}, r"problems\[0\]\.speed must be of type"),
+        ({"problem": "robust", "objective": "AW_seat", "road": "bump"}, r"unknown keyword\(s\) \['road'\]"),
+        ({"problem": "robust", "objective": "CF"}, r"problems\[0\]: unknown objective 'CF' for problem 'robust'"),
+        ({"problem": "robust", "objective": "AW_seat", "speed": "fast"}, r"problems\[0\]: speed must be a finite"),
     ]:
         with pytest.raises(ValueError, match=needle):
             load(bad)

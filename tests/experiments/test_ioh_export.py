@@ -7,8 +7,9 @@ import json
 import numpy as np
 import pytest
 
-from experiments import ioh_export, runner
 from experiments.config import config_from_dict
+from experiments.report import ioh as ioh_export
+from tests.support import sweep as runner
 from qcar_gym.cli import main as qcar_main
 
 
