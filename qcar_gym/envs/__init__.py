@@ -25,7 +25,7 @@ from qcar_gym.envs.spaces import action_to_design, design_to_action
 
 #: Ids registered by this package.
 ENV_IDS: tuple[str, ...] = ("qcar_gym/SeatSuspension-v0", "qcar_gym/SeatSuspensionContext-v0",
-                          "qcar_gym/SeatSuspensionMO-v0")
+                          "qcar_gym/SeatSuspensionMO-v0", "qcar_gym/SeatSuspensionControl-v0")
 
 if ENV_IDS[0] not in registry:
     register(
@@ -41,6 +41,13 @@ if ENV_IDS[1] not in registry:
         id=ENV_IDS[1],
         entry_point="qcar_gym.envs.seat_suspension_context:SeatSuspensionContextEnv",
         vector_entry_point="qcar_gym.envs.seat_suspension_context_vector:SeatSuspensionContextVectorEnv",
+    )
+
+if ENV_IDS[3] not in registry:  # active / semi-active control on a random road (qcar_gym.envs.control)
+    register(
+        id=ENV_IDS[3],
+        entry_point="qcar_gym.envs.control:SeatSuspensionControlEnv",
+        vector_entry_point="qcar_gym.envs.control:SeatSuspensionControlVectorEnv",
     )
 
 __all__ = ["ENV_IDS", "SeatSuspensionContextEnv", "SeatSuspensionContextVectorEnv", "SeatSuspensionEnv",

@@ -1,0 +1,197 @@
+"""The batched simulation core of the control env: ``n`` plants stepped with a few fused numpy calls.
+
+:class:`ControlBatch` holds the states of ``n`` episodes and advances them all at once,
+
+    ``x <- x Phi^T + u Gamma^T + e``,   ``e = xi L^T``,   ``xi ~ N(0, I_r)``,
+
+with one shared plant (one GEMM per step) or one plant per episode (a condition drawn per episode: batched
+matrix-vector products). The standard normals are drawn from the caller's generator in blocks of several steps
+(``rng.standard_normal((B * n, r))``, then one GEMM), so a step costs a handful of numpy calls. The single env
+(``n = 1``) and the vector env both run this class: same seed, same draws, same numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from qcar_gym.control.setup import ControlSetup, DiscretePlant
+from qcar_gym.envs.spaces import ACTION_TOLERANCE
+
+#: Standard normals drawn per block: ``B = clip(NOISE_BLOCK // n, 1, MAX_BLOCK_STEPS)`` steps at a time.
+NOISE_BLOCK = 1 << 16
+MAX_BLOCK_STEPS = 256
+
+
+def check_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
+    """Validated actions as a float64 ``(n,)`` copy (``n = prod(shape)``).
+
+    Raises ``ValueError`` for a non-numeric dtype, a shape other than ``shape``, a non-finite component, or a
+    component outside ``[-1, 1]`` by more than :data:`~qcar_gym.envs.spaces.ACTION_TOLERANCE` (one float32 ulp;
+    within it the action is pinned onto the bound, as :func:`qcar_gym.envs.spaces.action_to_design` does).
+    """
+    arr = np.asarray(actions)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"action must be a real numeric array of shape {shape}, got dtype {arr.dtype} ({actions!r})")
+    if arr.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {arr.shape}")
+    a = arr.astype(np.float64).reshape(-1)
+    top = np.abs(a).max()
+    if not top <= 1.0:  # NaN fails too
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"action[{i}] must be finite, got {float(a[i])!r}")
+        if top > 1.0 + ACTION_TOLERANCE:
+            i = int(np.argmax(np.abs(a)))
+            raise ValueError(f"action[{i}] = {float(a[i])!r} is outside the action space [-1, 1] "
+                             f"(tolerance {ACTION_TOLERANCE:.3g}); clip actions before stepping")
+        np.clip(a, -1.0, 1.0, out=a)
+    return a
+
+
+def _rowmat(x: np.ndarray, MT: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Row-wise ``x_i @ MT_i``: ``x`` (n, k) with one ``MT`` (1, k, m) for all rows or one per row (n, k, m)."""
+    if MT.shape[0] == 1:
+        return np.matmul(x, MT[0], out=out)
+    res = np.matmul(x[:, None, :], MT)[:, 0, :]
+    if out is None:
+        return res
+    out[...] = res
+    return out
+
+
+class ControlBatch:
+    """States, plants and observations of ``n`` control episodes, stepped together.
+
+    Parameters
+    ----------
+    setup : ControlSetup
+        The task (actuator, cost, observation, nominal plant).
+    n : int
+        Number of episodes.
+
+    With ``setup.condition_distribution`` every episode has its own plant (:meth:`set_plants`); else all share
+    the nominal plant. Observations are float32 copies: the state divided by its passive stationary RMS at the
+    nominal condition (``"state"``), or the noisy sensors so scaled and the last force over ``u_ref``
+    (``"sensors"``); with a condition distribution the normalised condition follows.
+    """
+
+    def __init__(self, setup: ControlSetup, n: int):
+        self.setup = setup
+        self.n = n
+        nominal = setup.nominal_plant
+        self.per_episode = setup.condition_distribution is not None
+        self.n_conditions = len(setup.condition_distribution.names) if self.per_episode else 0
+        self._load(np.arange(n) if self.per_episode else None, nominal)
+        N = nominal.Phi.shape[-1]
+        self.x = np.zeros((n, N))
+        self._next = np.zeros((n, N))
+        self.t = np.zeros(n, dtype=np.int64)
+        self.u_prev = np.zeros(n)
+        self.sensors_obs = setup.observation == "sensors"
+        self._inv_scale = 1.0 / (setup.sensor_scale if self.sensors_obs else setup.state_scale)
+        self._sigma = np.asarray(setup.sensor_noise)
+        self.obs_dim = (5 if self.sensors_obs else N) + self.n_conditions
+        self.condition_obs = np.zeros((n, self.n_conditions), dtype=np.float32)
+        self._v = np.zeros((n, 4))  # the sensor noise of the current observation
+        self._block = int(np.clip(NOISE_BLOCK // n, 1, MAX_BLOCK_STEPS))
+        self._e = self._vbuf = None
+        self._j = self._block  # next row of the noise buffer; == block: empty
+
+    # Plants -------------------------------------------------------------------------------------
+    def _load(self, idx: np.ndarray | None, plant: DiscretePlant) -> None:
+        """Store ``plant`` (rows for ``idx``; ``None``: the one shared plant) in transposed, step-ready form."""
+        arrays = {
+            "PhiT": np.swapaxes(plant.Phi, 1, 2), "Gamma": plant.Gamma, "noiseT": np.swapaxes(plant.noise, 1, 2),
+            "P0T": np.swapaxes(plant.P0_factor, 1, 2), "outT": np.swapaxes(plant.outputs, 1, 2),
+            "sensT": np.swapaxes(plant.sensors, 1, 2), "feed": plant.sensor_feedthrough, "c_s": plant.c_s,
+        }
+        for name, value in arrays.items():
+            if idx is None:
+                setattr(self, "_" + name, np.ascontiguousarray(value))
+            else:
+                if not hasattr(self, "_" + name) or getattr(self, "_" + name).shape[0] != self.n:
+                    setattr(self, "_" + name, np.zeros((self.n,) + value.shape[1:]))
+                getattr(self, "_" + name)[idx] = value[0] if value.shape[0] == 1 else value
+        self._shared_c_s = float(plant.c_s[0]) if idx is None else None
+
+    def set_plants(self, idx: np.ndarray, plant: DiscretePlant, condition_obs: np.ndarray) -> None:
+        """Give episodes ``idx`` the plant rows of ``plant`` (one per index) and their normalised conditions
+        ``(len(idx), k)`` (only with a condition distribution)."""
+        if not self.per_episode:
+            raise ValueError("set_plants needs a setup with a condition_distribution (one plant per episode)")
+        self._load(idx, plant)
+        self.condition_obs[idx] = condition_obs
+
+    # Episodes -----------------------------------------------------------------------------------
+    def reset(self, idx: np.ndarray, rng: np.random.Generator, *, clear_noise: bool) -> None:
+        """Start episodes ``idx``: ``x_0`` from the passive stationary law, step 0, no last force, and (sensors)
+        the first observation's noise; ``clear_noise`` discards the drawn-ahead road noise (a seeded reset)."""
+        if clear_noise:
+            self._j = self._block
+        k = len(idx)
+        xi = rng.standard_normal((k, self.x.shape[1]))
+        P0T = self._P0T
+        self.x[idx] = xi @ P0T[0] if P0T.shape[0] == 1 else np.matmul(xi[:, None, :], P0T[idx])[:, 0, :]
+        self.t[idx] = 0
+        self.u_prev[idx] = 0.0
+        if self.sensors_obs:
+            self._v[idx] = rng.standard_normal((k, 4)) * self._sigma
+
+    def _noise(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:
+        """This step's road noise ``(n, 16)`` and next observation's sensor noise ``(n, 4)`` (or ``None``)."""
+        if self._j == self._block:
+            B, n, r = self._block, self.n, self._noiseT.shape[1]
+            xi = rng.standard_normal((B * n, r))
+            if self._noiseT.shape[0] == 1:
+                self._e = (xi @ self._noiseT[0]).reshape(B, n, -1)
+            else:
+                self._e = np.swapaxes(np.matmul(xi.reshape(B, n, r).swapaxes(0, 1), self._noiseT), 0, 1)
+            self._vbuf = (rng.standard_normal((B, n, 4)) * self._sigma) if self.sensors_obs else None
+            self._j = 0
+        j = self._j
+        self._j += 1
+        return self._e[j], (None if self._vbuf is None else self._vbuf[j])
+
+    def step(self, actions: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance every episode one period under validated ``actions`` ``(n,)``.
+
+        Returns the stage costs ``(n,)``, the outputs ``(n, 3)`` ``(a_w, SD, DTL)`` at the state the step
+        started from and the held forces ``(n,)`` [N].
+        """
+        x = self.x
+        c_s = self._shared_c_s if self._shared_c_s is not None else self._c_s
+        u = self.setup.forces(actions, x, c_s)
+        y = _rowmat(x, self._outT)
+        cost = (y * y) @ self.setup.output_weights
+        cost += self.setup.force_weight * (u * u)
+        e, v = self._noise(rng)
+        nxt = _rowmat(x, self._PhiT, out=self._next)
+        nxt += u[:, None] * self._Gamma
+        nxt += e
+        self.x, self._next = nxt, x
+        self.t += 1
+        self.u_prev = u
+        if v is not None:
+            self._v = v
+        return cost, y, u
+
+    def observations(self) -> np.ndarray:
+        """Current observations, a fresh float32 ``(n, obs_dim)`` array."""
+        obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
+        if self.sensors_obs:
+            s = _rowmat(self.x, self._sensT)
+            s += self.u_prev[:, None] * self._feed
+            s += self._v
+            np.multiply(s, self._inv_scale, out=obs[:, :4], casting="unsafe")
+            np.multiply(self.u_prev, 1.0 / self.setup.u_ref, out=obs[:, 4], casting="unsafe")
+            k = 5
+        else:
+            k = self.x.shape[1]
+            np.multiply(self.x, self._inv_scale, out=obs[:, :k], casting="unsafe")
+        if self.n_conditions:
+            obs[:, k:] = self.condition_obs
+        return obs
+
+
+__all__ = ["ControlBatch", "MAX_BLOCK_STEPS", "NOISE_BLOCK", "check_actions"]
