@@ -84,10 +84,10 @@ class ControlBatch:
         self.n_conditions = len(setup.condition_distribution.names) if self.per_episode else 0
         self._load(np.arange(n) if self.per_episode else None, nominal)
         N = nominal.Phi.shape[-1]
-        self.x = np.zeros((n, N))
-        self._next = np.zeros((n, N))
+        self._xu = np.zeros((n, N + 1))  # [state, force of the last step]
+        self._xu_next = np.zeros((n, N + 1))
+        self._ones = np.ones(4)
         self.t = np.zeros(n, dtype=np.int64)
-        self.u_prev = np.zeros(n)
         self.sensors_obs = setup.observation == "sensors"
         self._inv_scale = 1.0 / (setup.sensor_scale if self.sensors_obs else setup.state_scale)
         self._sigma = np.asarray(setup.sensor_noise)
@@ -101,11 +101,11 @@ class ControlBatch:
     # Plants -------------------------------------------------------------------------------------
     def _load(self, idx: np.ndarray | None, plant: DiscretePlant) -> None:
         """Store ``plant`` (rows for ``idx``; ``None``: the one shared plant) in transposed, step-ready form."""
-        arrays = {
-            "PhiT": np.swapaxes(plant.Phi, 1, 2), "Gamma": plant.Gamma, "noiseT": np.swapaxes(plant.noise, 1, 2),
-            "P0T": np.swapaxes(plant.P0_factor, 1, 2), "outT": np.swapaxes(plant.outputs, 1, 2),
-            "sensT": np.swapaxes(plant.sensors, 1, 2), "feed": plant.sensor_feedthrough, "c_s": plant.c_s,
-        }
+        arrays = {"stepT": self._step_matrix(plant), "noiseT": np.swapaxes(plant.noise, 1, 2),
+                  "P0T": np.swapaxes(plant.P0_factor, 1, 2),
+                  "sensT": np.concatenate([np.swapaxes(plant.sensors, 1, 2), plant.sensor_feedthrough[:, None, :]],
+                                          axis=1),
+                  "c_s": plant.c_s}
         for name, value in arrays.items():
             if idx is None:
                 setattr(self, "_" + name, np.ascontiguousarray(value))
@@ -114,6 +114,19 @@ class ControlBatch:
                     setattr(self, "_" + name, np.zeros((self.n,) + value.shape[1:]))
                 getattr(self, "_" + name)[idx] = value[0] if value.shape[0] == 1 else value
         self._shared_c_s = float(plant.c_s[0]) if idx is None else None
+
+    def _step_matrix(self, plant: DiscretePlant) -> np.ndarray:
+        """``(b, N + 1, N + 7)``: ``[x, u] @ it`` is ``[Phi x + Gamma u, y, sqrt(w) y, sqrt(r) u]`` with the
+        outputs ``y = (a_w, SD, DTL)``, so one product gives the next state, the outputs and the stage cost."""
+        b, N = plant.Phi.shape[:2]
+        M = np.zeros((b, N + 1, N + 7))
+        M[:, :N, :N] = np.swapaxes(plant.Phi, 1, 2)
+        M[:, N, :N] = plant.Gamma
+        outT = np.swapaxes(plant.outputs, 1, 2)
+        M[:, :N, N:N + 3] = outT
+        M[:, :N, N + 3:N + 6] = outT * np.sqrt(self.setup.output_weights)
+        M[:, N, N + 6] = np.sqrt(self.setup.force_weight)
+        return M
 
     def set_plants(self, idx: np.ndarray, plant: DiscretePlant, condition_obs: np.ndarray) -> None:
         """Give episodes ``idx`` the plant rows of ``plant`` (one per index) and their normalised conditions
@@ -129,12 +142,12 @@ class ControlBatch:
         the first observation's noise; ``clear_noise`` discards the drawn-ahead road noise (a seeded reset)."""
         if clear_noise:
             self._j = self._block
-        k = len(idx)
-        xi = rng.standard_normal((k, self.x.shape[1]))
+        k, N = len(idx), self.x.shape[1]
+        xi = rng.standard_normal((k, N))
         P0T = self._P0T
-        self.x[idx] = xi @ P0T[0] if P0T.shape[0] == 1 else np.matmul(xi[:, None, :], P0T[idx])[:, 0, :]
+        self._xu[idx, :N] = xi @ P0T[0] if P0T.shape[0] == 1 else np.matmul(xi[:, None, :], P0T[idx])[:, 0, :]
+        self._xu[idx, N] = 0.0
         self.t[idx] = 0
-        self.u_prev[idx] = 0.0
         if self.sensors_obs:
             self._v[idx] = rng.standard_normal((k, 4)) * self._sigma
 
@@ -159,29 +172,39 @@ class ControlBatch:
         Returns the stage costs ``(n,)``, the outputs ``(n, 3)`` ``(a_w, SD, DTL)`` at the state the step
         started from and the held forces ``(n,)`` [N].
         """
-        x = self.x
+        xu = self._xu
+        N = xu.shape[1] - 1
         c_s = self._shared_c_s if self._shared_c_s is not None else self._c_s
-        u = self.setup.forces(actions, x, c_s)
-        y = _rowmat(x, self._outT)
-        cost = (y * y) @ self.setup.output_weights
-        cost += self.setup.force_weight * (u * u)
+        u = self.setup.forces(actions, xu[:, :N], c_s)
+        xu[:, N] = u
         e, v = self._noise(rng)
-        nxt = _rowmat(x, self._PhiT, out=self._next)
-        nxt += u[:, None] * self._Gamma
-        nxt += e
-        self.x, self._next = nxt, x
+        z = _rowmat(xu, self._stepT)
+        nxt = self._xu_next
+        np.add(z[:, :N], e, out=nxt[:, :N])
+        nxt[:, N] = u
+        c = z[:, N + 3:]
+        cost = np.dot(c * c, self._ones)  # a matrix-vector product: cheaper than a reduction for small n
+        self._xu, self._xu_next = nxt, xu
         self.t += 1
-        self.u_prev = u
         if v is not None:
             self._v = v
-        return cost, y, u
+        return cost, z[:, N:N + 3], u
+
+    @property
+    def x(self) -> np.ndarray:
+        """The current states ``(n, 16)`` (a view: write only through :meth:`reset` and :meth:`step`)."""
+        return self._xu[:, :-1]
+
+    @property
+    def u_prev(self) -> np.ndarray:
+        """The force [N] held over the last step ``(n,)`` (0 after a reset; a view)."""
+        return self._xu[:, -1]
 
     def observations(self) -> np.ndarray:
         """Current observations, a fresh float32 ``(n, obs_dim)`` array."""
         obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
         if self.sensors_obs:
-            s = _rowmat(self.x, self._sensT)
-            s += self.u_prev[:, None] * self._feed
+            s = _rowmat(self._xu, self._sensT)  # sensors @ x + feed-through * (last force)
             s += self._v
             np.multiply(s, self._inv_scale, out=obs[:, :4], casting="unsafe")
             np.multiply(self.u_prev, 1.0 / self.setup.u_ref, out=obs[:, 4], casting="unsafe")

@@ -86,29 +86,34 @@ def lqr(lq: LQModel) -> LQRSolution:
 
 @dataclass(frozen=True)
 class FiniteHorizonLQR:
-    """Time-varying gains ``(T, N)`` (``u_k = -K_k x_k``) and the optimal expected episode cost from ``P0``."""
+    """Time-varying gains ``(T, N)`` (``u_k = -K_k x_k``), the curvatures ``h_k = r + Gamma^T S_{k+1} Gamma``
+    ``(T,)`` of the cost-to-go in ``u_k`` and the optimal expected episode cost from ``P0``."""
 
     gains: np.ndarray
+    curvatures: np.ndarray
     expected_cost: float
 
 
 def finite_horizon_lqr(lq: LQModel, T: int, P0: np.ndarray | None = None) -> FiniteHorizonLQR:
-    """Riccati recursion ``S_T = 0``, ``S_k = Q + Phi^T S_{k+1} Phi - K_k^T (r + Gamma^T S_{k+1} Gamma) K_k``
-    over ``T`` steps; expected cost ``tr(S_0 P0) + sum_{k<T} tr(S_{k+1} Qd)`` (``P0`` default ``lq.P0``)."""
+    """Riccati recursion ``S_T = 0``, ``K_k = Gamma^T S_{k+1} Phi / h_k``, ``S_k = Q + r K_k^T K_k + F_k^T S_{k+1}
+    F_k`` (``F_k = Phi - Gamma K_k``; the Joseph form of ``Q + Phi^T S Phi - h_k K_k^T K_k``) over ``T`` steps;
+    expected cost ``tr(S_0 P0) + sum_{k<T} tr(S_{k+1} Qd)`` (``P0`` default ``lq.P0``)."""
     P0 = lq.P0 if P0 is None else P0
     N = lq.Phi.shape[0]
     S = np.zeros((N, N))
     gains = np.empty((T, N))
+    curv = np.empty(T)
     noise_cost = 0.0
     for k in range(T - 1, -1, -1):
         noise_cost += float(np.sum(S * lq.Qd))  # tr(S_{k+1} Qd), both symmetric
         SG = S @ lq.Gamma
         h = lq.r + lq.Gamma @ SG
         K = (SG @ lq.Phi) / h
-        S = lq.Q + lq.Phi.T @ S @ lq.Phi - h * np.outer(K, K)
+        F = lq.Phi - np.outer(lq.Gamma, K)
+        S = lq.Q + lq.r * np.outer(K, K) + F.T @ S @ F
         S = 0.5 * (S + S.T)
-        gains[k] = K
-    return FiniteHorizonLQR(gains=gains, expected_cost=float(np.sum(S * P0)) + noise_cost)
+        gains[k], curv[k] = K, h
+    return FiniteHorizonLQR(gains=gains, curvatures=curv, expected_cost=float(np.sum(S * P0)) + noise_cost)
 
 
 def closed_loop_cost(F: np.ndarray, W: np.ndarray, Qz: np.ndarray, *, Z0: np.ndarray | None = None,
@@ -206,18 +211,9 @@ def finite_horizon_lqg(lq: LQModel, T: int) -> float:
     """Optimal expected episode cost with the sensors (separation principle over ``T`` steps, ``x_0 ~ N(0, P0)``):
     the finite-horizon LQR cost plus ``sum_k (r + Gamma^T S_{k+1} Gamma) K_k Sigma_f,k K_k^T`` with the
     time-varying Kalman filter's covariances (:func:`kalman_gains`)."""
-    N = lq.Phi.shape[0]
     fh = finite_horizon_lqr(lq, T)
-    kf = kalman_gains(lq, T)
-    S = np.zeros((N, N))
-    extra = 0.0
-    for k in range(T - 1, -1, -1):
-        K = fh.gains[k]
-        h = lq.r + lq.Gamma @ S @ lq.Gamma
-        extra += float(h * (K @ kf.Sigma_filtered[k] @ K))
-        S = lq.Q + lq.Phi.T @ S @ lq.Phi - h * np.outer(K, K)
-        S = 0.5 * (S + S.T)
-    return fh.expected_cost + extra
+    Sf = kalman_gains(lq, T).Sigma_filtered
+    return fh.expected_cost + float(np.einsum("k,ki,kij,kj->", fh.curvatures, fh.gains, Sf, fh.gains))
 
 
 def lqg_closed_loop(lq: LQModel, K: np.ndarray, L: np.ndarray

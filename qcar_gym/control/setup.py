@@ -299,8 +299,22 @@ class ControlSetup:
         (c_max - c_min)`` (semi-active; ``c_s`` each row's or one design damping)."""
         if not self.semi_active:
             return actions * self.u_max
-        c = self.c_min + (actions + 1.0) * (0.5 * (self.c_max - self.c_min))
-        return (c_s - c) * (x[:, 4 + IS] - x[:, 4 + IU])
+        return (c_s - self.damping(actions)) * (x[:, 4 + IS] - x[:, 4 + IU])
+
+    def damping(self, actions):
+        """Semi-active damper coefficient(s) [N s/m] of action(s) (floats or arrays) in ``[-1, 1]``:
+        ``c_min + (a + 1) / 2 (c_max - c_min)``."""
+        return self.c_min + (actions + 1.0) * (0.5 * (self.c_max - self.c_min))
+
+    def step_info(self, a_w, sd, dtl, force, actions) -> dict:
+        """A step's info from its outputs at the step's start (floats, or ``(n,)`` arrays alike): ``a_w``
+        [m/s^2], ``SD`` [m], ``DTL`` [1], ``force`` [N], the instantaneous margins ``rattle = |SD| - s_max`` [m]
+        and ``road_holding = -1 - DTL`` (``<= 0``: the tyre keeps contact) and, semi-active, ``damping``."""
+        info = {"a_w": a_w, "SD": sd, "DTL": dtl, "force": force, "rattle": abs(sd) - self.s_max,
+                "road_holding": -1.0 - dtl}
+        if self.semi_active:
+            info["damping"] = self.damping(actions)
+        return info
 
     def damping_to_action(self, c) -> np.ndarray:
         """Action(s) in ``[-1, 1]`` of semi-active damper coefficient(s) ``c`` [N s/m], clipped to the range."""

@@ -16,9 +16,6 @@ from qcar_gym.control.core import ControlBatch, check_actions
 from qcar_gym.control.setup import ControlSetup
 from qcar_gym.envs.vector_autoreset import check_num_envs, parse_autoreset_mode
 
-#: Keys of the step ``info`` (``"damping"`` only for the semi-active actuator).
-INFO_KEYS: tuple[str, ...] = ("a_w", "SD", "DTL", "force", "rattle", "road_holding")
-
 
 def _spaces(core: ControlBatch) -> tuple[spaces.Box, spaces.Box]:
     """Action and observation space: the scaled signals span the finite float32 range, a condition ``[0, 1]``."""
@@ -42,16 +39,6 @@ def _start(setup: ControlSetup, core: ControlBatch, idx: np.ndarray, rng: np.ran
         core.set_plants(idx, setup.plant(conditions), space.normalise(conditions))
     core.reset(idx, rng, clear_noise=clear_noise)
     return conditions
-
-
-def _step_info(setup: ControlSetup, y: np.ndarray, u: np.ndarray, actions: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-episode step infos ``(n,)`` from the outputs ``y`` (n, 3), forces and actions."""
-    sd, dtl = y[:, 1], y[:, 2]
-    info = {"a_w": y[:, 0].copy(), "SD": sd.copy(), "DTL": dtl.copy(), "force": u.copy(),
-            "rattle": np.abs(sd) - setup.s_max, "road_holding": -1.0 - dtl}
-    if setup.semi_active:
-        info["damping"] = setup.c_min + (actions + 1.0) * (0.5 * (setup.c_max - setup.c_min))
-    return info
 
 
 class SeatSuspensionControlEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -141,9 +128,10 @@ class SeatSuspensionControlEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ResetNeeded("call reset() before step() (and after an episode's last step)")
         a = check_actions(action, (1,))
         cost, y, u = self.core.step(a, self.np_random)
-        truncated = bool(self.core.t[0] >= self.setup.T)
+        truncated = int(self.core.t[0]) >= self.setup.T
         self._active = not truncated
-        info = {k: float(v[0]) for k, v in _step_info(self.setup, y, u, a).items()}
+        a_w, sd, dtl = y[0].tolist()
+        info = self.setup.step_info(a_w, sd, dtl, float(u[0]), float(a[0]))
         return self.core.observations()[0], -float(cost[0]), False, truncated, info
 
 
@@ -236,7 +224,7 @@ class SeatSuspensionControlVectorEnv(VectorEnv):
         rewards = -cost
         truncated = self.core.t >= self.setup.T
         terminated = np.zeros(n, dtype=np.bool_)
-        info = _step_info(self.setup, y, u, a)
+        info = self.setup.step_info(y[:, 0], y[:, 1], y[:, 2], u, a)
         if resetting.any():  # NEXT_STEP: these sub-envs start again instead
             idx, kept = np.flatnonzero(resetting), np.flatnonzero(~resetting)
             infos = self._masked({k: v[kept] for k, v in info.items()}, kept)
@@ -259,4 +247,4 @@ class SeatSuspensionControlVectorEnv(VectorEnv):
         return self.core.observations(), rewards, terminated, truncated, infos
 
 
-__all__ = ["INFO_KEYS", "SeatSuspensionControlEnv", "SeatSuspensionControlVectorEnv"]
+__all__ = ["SeatSuspensionControlEnv", "SeatSuspensionControlVectorEnv"]
