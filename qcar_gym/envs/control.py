@@ -200,7 +200,7 @@ class SeatSuspensionControlVectorEnv(VectorEnv):
     def _masked(self, columns: dict[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
         """Gymnasium vector infos: ``columns`` rows of sub-envs ``idx`` in ``(N,)`` arrays with ``_key`` masks."""
         infos: dict[str, np.ndarray] = {}
-        if not columns:
+        if not columns or len(idx) == 0:
             return infos
         mask = np.zeros(self.num_envs, dtype=np.bool_)
         mask[idx] = True
