@@ -35,7 +35,7 @@ def check_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {arr.shape}")
     a = arr.astype(np.float64).reshape(-1)
-    top = np.abs(a).max()
+    top = abs(a.item()) if a.size == 1 else np.abs(a).max()  # one sub-env: a Python float is cheaper
     if not top <= 1.0:  # NaN fails too
         bad = ~np.isfinite(a)
         if bad.any():
@@ -47,6 +47,19 @@ def check_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
                              f"(tolerance {ACTION_TOLERANCE:.3g}); clip actions before stepping")
         np.clip(a, -1.0, 1.0, out=a)
     return a
+
+
+#: Columns of the core's state buffers: ``[x (16) | u | y (3) | sqrt(w) y (3) | sqrt(r) u]``.
+WIDTH = 16 + 1 + 3 + 4
+
+
+class _Views:
+    """Fixed views of one state buffer ``(n, WIDTH)``."""
+
+    def __init__(self, buf: np.ndarray):
+        N = 16
+        self.buf, self.x, self.u, self.xu = buf, buf[:, :N], buf[:, N], buf[:, :N + 1]
+        self.y, self.root_cost = buf[:, N + 1:N + 4], buf[:, N + 4:]
 
 
 def _rowmat(x: np.ndarray, MT: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -84,8 +97,11 @@ class ControlBatch:
         self.n_conditions = len(setup.condition_distribution.names) if self.per_episode else 0
         self._load(np.arange(n) if self.per_episode else None, nominal)
         N = nominal.Phi.shape[-1]
-        self._xu = np.zeros((n, N + 1))  # [state, force of the last step]
-        self._xu_next = np.zeros((n, N + 1))
+        # two alternating buffers [x (N) | u (1) | y (3) | sqrt(w) y (3), sqrt(r) u (1)]; the step product writes
+        # the next one from the current one, so the views below are made once
+        self._bufs = [np.zeros((n, WIDTH)), np.zeros((n, WIDTH))]
+        self._views = [_Views(b) for b in self._bufs]
+        self._cur = 0
         self._ones = np.ones(4)
         self.t = np.zeros(n, dtype=np.int64)
         self.sensors_obs = setup.observation == "sensors"
@@ -116,16 +132,18 @@ class ControlBatch:
         self._shared_c_s = float(plant.c_s[0]) if idx is None else None
 
     def _step_matrix(self, plant: DiscretePlant) -> np.ndarray:
-        """``(b, N + 1, N + 7)``: ``[x, u] @ it`` is ``[Phi x + Gamma u, y, sqrt(w) y, sqrt(r) u]`` with the
-        outputs ``y = (a_w, SD, DTL)``, so one product gives the next state, the outputs and the stage cost."""
+        """``(b, WIDTH, WIDTH)``: a buffer row ``[x, u, ...] @ it`` is ``[Phi x + Gamma u, u, y, sqrt(w) y,
+        sqrt(r) u]`` with the outputs ``y = (a_w, SD, DTL)`` at ``x``: one product gives the next state (before
+        its noise), keeps the force, and gives the outputs and the stage cost's square roots."""
         b, N = plant.Phi.shape[:2]
-        M = np.zeros((b, N + 1, N + 7))
+        M = np.zeros((b, WIDTH, WIDTH))
         M[:, :N, :N] = np.swapaxes(plant.Phi, 1, 2)
         M[:, N, :N] = plant.Gamma
+        M[:, N, N] = 1.0
         outT = np.swapaxes(plant.outputs, 1, 2)
-        M[:, :N, N:N + 3] = outT
-        M[:, :N, N + 3:N + 6] = outT * np.sqrt(self.setup.output_weights)
-        M[:, N, N + 6] = np.sqrt(self.setup.force_weight)
+        M[:, :N, N + 1:N + 4] = outT
+        M[:, :N, N + 4:N + 7] = outT * np.sqrt(self.setup.output_weights)
+        M[:, N, N + 7] = np.sqrt(self.setup.force_weight)
         return M
 
     def set_plants(self, idx: np.ndarray, plant: DiscretePlant, condition_obs: np.ndarray) -> None:
@@ -145,8 +163,9 @@ class ControlBatch:
         k, N = len(idx), self.x.shape[1]
         xi = rng.standard_normal((k, N))
         P0T = self._P0T
-        self._xu[idx, :N] = xi @ P0T[0] if P0T.shape[0] == 1 else np.matmul(xi[:, None, :], P0T[idx])[:, 0, :]
-        self._xu[idx, N] = 0.0
+        buf = self._bufs[self._cur]
+        buf[idx, :N] = xi @ P0T[0] if P0T.shape[0] == 1 else np.matmul(xi[:, None, :], P0T[idx])[:, 0, :]
+        buf[idx, N] = 0.0
         self.t[idx] = 0
         if self.sensors_obs:
             self._v[idx] = rng.standard_normal((k, 4)) * self._sigma
@@ -172,39 +191,37 @@ class ControlBatch:
         Returns the stage costs ``(n,)``, the outputs ``(n, 3)`` ``(a_w, SD, DTL)`` at the state the step
         started from and the held forces ``(n,)`` [N].
         """
-        xu = self._xu
-        N = xu.shape[1] - 1
+        cur, nxt = self._views[self._cur], self._views[1 - self._cur]
         c_s = self._shared_c_s if self._shared_c_s is not None else self._c_s
-        u = self.setup.forces(actions, xu[:, :N], c_s)
-        xu[:, N] = u
+        u = self.setup.forces(actions, cur.x, c_s)
+        cur.u[...] = u
         e, v = self._noise(rng)
-        z = _rowmat(xu, self._stepT)
-        nxt = self._xu_next
-        np.add(z[:, :N], e, out=nxt[:, :N])
-        nxt[:, N] = u
-        c = z[:, N + 3:]
-        cost = np.dot(c * c, self._ones)  # a matrix-vector product: cheaper than a reduction for small n
-        self._xu, self._xu_next = nxt, xu
+        _rowmat(cur.buf, self._stepT, out=nxt.buf)
+        nxt.x += e
+        cost = np.dot(nxt.root_cost * nxt.root_cost, self._ones)  # a matrix-vector product: cheaper than a
+        self._cur = 1 - self._cur  # reduction for small n
         self.t += 1
         if v is not None:
             self._v = v
-        return cost, z[:, N:N + 3], u
+        return cost, nxt.y.copy(), u
 
     @property
     def x(self) -> np.ndarray:
         """The current states ``(n, 16)`` (a view: write only through :meth:`reset` and :meth:`step`)."""
-        return self._xu[:, :-1]
+        return self._views[self._cur].x
 
     @property
     def u_prev(self) -> np.ndarray:
         """The force [N] held over the last step ``(n,)`` (0 after a reset; a view)."""
-        return self._xu[:, -1]
+        return self._views[self._cur].u
 
     def observations(self) -> np.ndarray:
         """Current observations, a fresh float32 ``(n, obs_dim)`` array."""
+        if not (self.sensors_obs or self.n_conditions):  # the state alone: one product, rounded once to float32
+            return np.multiply(self.x, self._inv_scale, dtype=np.float32)
         obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
         if self.sensors_obs:
-            s = _rowmat(self._xu, self._sensT)  # sensors @ x + feed-through * (last force)
+            s = _rowmat(self._views[self._cur].xu, self._sensT)  # sensors @ x + feed-through * (last force)
             s += self._v
             np.multiply(s, self._inv_scale, out=obs[:, :4], casting="unsafe")
             np.multiply(self.u_prev, 1.0 / self.setup.u_ref, out=obs[:, 4], casting="unsafe")

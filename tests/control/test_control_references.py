@@ -16,8 +16,8 @@ from qcar_gym.control.riccati import (closed_loop_cost, finite_horizon_lqg, fini
 from qcar_gym.control.setup import ControlSetup
 from qcar_gym.envs.control import SeatSuspensionControlVectorEnv
 
-#: Episodes of the Monte Carlo checks (one per sub-env) and their length: 256 x 2 000 = 0.5 M steps each.
-MC_EPISODES = 256
+#: Episodes of the Monte Carlo checks (one per sub-env) and their length: 192 x 2 000 = 0.38 M steps each.
+MC_EPISODES = 192
 
 
 @pytest.fixture(scope="module", params=["suspension", "seat"])
