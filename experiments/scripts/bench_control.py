@@ -30,7 +30,7 @@ from pathlib import Path  # noqa: E402
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-import qcar_gym  # noqa: E402, F401  (registers the env ids)
+import qcar_gym  # noqa: E402, F401  # registers the env ids
 
 ENV_ID = "qcar_gym/SeatSuspensionControl-v0"
 

@@ -63,13 +63,14 @@ class SeatSuspensionControlEnv(gym.Env[np.ndarray, np.ndarray]):
     ``ValueError``.
 
     ## Observation Space
-    ``Box(-big, big, (d,), float32)`` (``big`` the largest float32). ``observation="state"`` (default, ``d = 16``): the state ``(y_t, y_p, y_s,
-    y_u, z_t', z_p', z_s', z_u', wk_1..wk_8)`` (road-relative positions, absolute velocities, Wk filter) divided
-    by its passive stationary RMS at the nominal condition. ``"sensors"`` (``d = 5``): body and seat acceleration
-    (with the force of the last step), suspension deflection and its rate, each with white noise of standard
-    deviation ``sensor_noise`` (0.05 m/s^2, 0.05 m/s^2, 0.5 mm, 0.01 m/s) and divided by its passive noise-free
-    RMS, and the force of the last step over ``u_ref``. With a ``condition_distribution`` the episode's
-    normalised condition (:meth:`~qcar_gym.problems.conditions.ConditionSpace.normalise`, in ``[0, 1]``) follows.
+    ``Box(-big, big, (d,), float32)`` (``big`` the largest float32). ``observation="state"`` (default,
+    ``d = 16``): the state ``(y_t, y_p, y_s, y_u, z_t', z_p', z_s', z_u', wk_1..wk_8)`` (road-relative
+    positions, absolute velocities, Wk filter) divided by its passive stationary RMS at the nominal condition.
+    ``"sensors"`` (``d = 5``): body and seat acceleration (with the force of the last step), suspension
+    deflection and its rate, each with white noise of standard deviation ``sensor_noise`` (0.05 m/s^2,
+    0.05 m/s^2, 0.5 mm, 0.01 m/s) and divided by its passive noise-free RMS, and the force of the last step over
+    ``u_ref``. With a ``condition_distribution`` the episode's normalised condition
+    (:meth:`~qcar_gym.problems.conditions.ConditionSpace.normalise`, in ``[0, 1]``) follows.
 
     ## Rewards
     ``reward = -l(x_k, u_k)``, ``l = a_w^2 + rho_sd (SD / (s_max / 3))^2 + rho_td (DTL / (1 / 3))^2 +
