@@ -53,13 +53,14 @@ def lq_model(plant, sensor_noise, row: int = 0) -> LQModel:
                    P0=plant.P0[row], C=plant.sensors[row], D=plant.sensor_feedthrough[row], R=np.diag(sd * sd))
 
 
-def _spectral_radius(F: np.ndarray) -> float:
+def slowest_mode(F: np.ndarray) -> float:
+    """Spectral radius of ``F`` (N, N): the modulus of its slowest mode per step."""
     return float(np.abs(np.linalg.eigvals(F)).max())
 
 
 def check_stable(F: np.ndarray, what: str) -> None:
     """``ValueError`` unless every eigenvalue of ``F`` lies inside the unit circle."""
-    rho = _spectral_radius(F)
+    rho = slowest_mode(F)
     if not rho < 1.0:
         raise ValueError(f"{what} is unstable (spectral radius {rho:.6g} >= 1): it has no stationary cost")
 
@@ -256,4 +257,4 @@ def lqg_cost(lq: LQModel, K: np.ndarray, L: np.ndarray, T: int | None = None) ->
 
 __all__ = ["FiniteHorizonLQR", "KalmanFilter", "LQGSolution", "LQModel", "LQRSolution", "check_stable",
            "closed_loop_cost", "finite_horizon_lqg", "finite_horizon_lqr", "kalman_filter", "kalman_gains",
-           "linear_feedback_cost", "lq_model", "lqg", "lqg_closed_loop", "lqg_cost", "lqr"]
+           "linear_feedback_cost", "lq_model", "lqg", "lqg_closed_loop", "lqg_cost", "lqr", "slowest_mode"]

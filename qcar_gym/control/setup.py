@@ -322,7 +322,8 @@ class ControlSetup:
         return 2.0 * (c - self.c_min) / (self.c_max - self.c_min) - 1.0
 
     def replace(self, **changes) -> "ControlSetup":
-        """A copy with some keywords changed (validated again)."""
+        """A copy with some keywords changed (validated again). The design stays the one resolved here unless
+        ``design=None`` (the reference optimum at the new nominal condition) or another design is passed."""
         return dataclasses.replace(self, **changes)
 
 

@@ -6,8 +6,9 @@ For each configuration (actuator, observation) at the nominal condition and ever
 :func:`qcar_gym.control.policies.baselines`: the exact expected return (linear closed loops; a clipping law's
 unclipped value), the Monte Carlo mean return over ``--episodes`` episodes of the vector env with its standard
 error, the saturation fraction, and the exact stationary cost per step where the law is linear. Reference rows:
-the finite-horizon optimum (with the state: Riccati recursion; with the sensors: LQG) and, for the semi-active
-damper, the unconstrained active optimum (a bound for every damper law).
+the finite-horizon optimum (with the state: Riccati recursion; with the sensors: LQG, and the LQG with the
+stationary filter from the start), and for the semi-active damper the unconstrained active optimum (a bound for
+every damper law).
 """
 
 from __future__ import annotations
@@ -15,9 +16,12 @@ from __future__ import annotations
 import argparse
 import math
 
+import numpy as np
+
 from qcar_gym.control.evaluate import exact_return, monte_carlo_return, stationary_cost
 from qcar_gym.control.policies import LQGPolicy, baselines
-from qcar_gym.control.riccati import finite_horizon_lqg, finite_horizon_lqr, linear_feedback_cost, lq_model, lqg, lqr
+from qcar_gym.control.riccati import (finite_horizon_lqg, finite_horizon_lqr, linear_feedback_cost, lq_model, lqg,
+                                      lqg_cost, lqr, slowest_mode)
 from qcar_gym.control.setup import ControlSetup
 
 #: The configurations of the table: (actuator, observation).
@@ -42,8 +46,11 @@ def returns_table(actuator: str, observation: str, *, episodes: int, seed: int, 
                      "saturation": mc.saturation_fraction, "stationary_cost": station})
     lq = lq_model(setup.nominal_plant, setup.sensor_noise)
     if observation == "sensors":
+        sol = lqg(lq)
+        rows.append(_bound("LQG with the stationary filter from the start", -lqg_cost(lq, sol.lqr.K, sol.kalman.L,
+                                                                                     setup.T), sol.average_cost))
         rows.append(_bound("optimum with the sensors (finite-horizon LQG)", -finite_horizon_lqg(lq, setup.T),
-                           lqg(lq).average_cost))
+                           sol.average_cost))
     else:
         fh = finite_horizon_lqr(lq, setup.T)
         name = ("bound: unconstrained active optimum (finite-horizon LQR)" if setup.semi_active
@@ -75,8 +82,6 @@ def format_rows(rows: list[dict]) -> str:
 def skyhook_grid(gains=(0.0, 250.0, 500.0, 1000.0, 1500.0, 2500.0, 4000.0)) -> str:
     """Exact stationary cost per step of the active suspension skyhook ``u = -c_sky z_s'`` (unclipped) at the
     nominal condition, per gain [N s/m]."""
-    import numpy as np
-
     from qcar_gym.model.state_space import IS
 
     setup = ControlSetup()
@@ -102,6 +107,12 @@ def main(argv=None) -> None:
           f"{args.episodes} episodes per Monte Carlo row, seed {args.seed}")
     for actuator, observation in CONFIGURATIONS:
         print(f"\n### actuator={actuator!r}, observation={observation!r}\n")
+        if observation == "sensors":
+            setup = ControlSetup(actuator=actuator, observation=observation)
+            lq = lq_model(setup.nominal_plant, setup.sensor_noise)
+            kf = lqg(lq).kalman
+            print(f"slowest mode of the stationary filter's estimation error: |lambda| = "
+                  f"{slowest_mode((np.eye(16) - kf.L @ lq.C) @ lq.Phi):.6f} per step\n")
         print(format_rows(returns_table(actuator, observation, episodes=args.episodes, seed=args.seed)))
     if args.skyhook_grid:
         print("\n### active suspension skyhook, exact stationary cost by gain\n")
