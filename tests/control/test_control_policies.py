@@ -155,3 +155,13 @@ def test_missing_stable_baselines3_names_the_rl_extra(monkeypatch):
         monkeypatch.delitem(sys.modules, name, raising=False)
     with pytest.raises(MissingExtraError, match=r'qcar_gym.control.sb3.*pip install "qcar-gym\[rl\]"'):
         importlib.import_module("qcar_gym.control.sb3")
+
+
+def test_sb3_adapter_docstring_example_runs():
+    pytest.importorskip("stable_baselines3")
+    import doctest
+
+    import qcar_gym.control.sb3 as module
+
+    result = doctest.testmod(module)
+    assert result.attempted > 0 and result.failed == 0
