@@ -153,6 +153,7 @@ class ControlBatch:
             raise ValueError("set_plants needs a setup with a condition_distribution (one plant per episode)")
         self._load(idx, plant)
         self.condition_obs[idx] = condition_obs
+        self._j = self._block  # the drawn-ahead road noise was shaped by the old plants: draw afresh
 
     # Episodes -----------------------------------------------------------------------------------
     def reset(self, idx: np.ndarray, rng: np.random.Generator, *, clear_noise: bool) -> None:

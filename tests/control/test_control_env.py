@@ -285,3 +285,23 @@ def test_actions_within_float32_rounding_of_the_bounds_are_pinned():
     assert info["force"] == 2000.0
     with pytest.raises(ValueError, match="reset takes no options"):
         env.reset(options={"low": 0})
+
+
+def test_an_autoreset_to_a_new_condition_uses_its_own_road_noise():
+    # classes A and E differ 256-fold in road density: after the autoreset the class-A episodes' costs must
+    # have class A's law (no road noise drawn ahead for the previous episode's plant)
+    space = RIDE_SPACE.restrict(m=(100.0, 100.0), speed=(35.0, 35.0), road_class=("A", "E"))
+    n = 1000
+    envs = SeatSuspensionControlVectorEnv(n, condition_distribution=space, T=2)
+    envs.reset(seed=8)
+    zeros = np.zeros((n, 1))
+    envs.step(zeros), envs.step(zeros)  # episode 1
+    _, _, _, _, infos = envs.step(zeros)  # the reset step: new conditions
+    envs.step(zeros)
+    _, rewards, _, truncated, _ = envs.step(zeros)  # the second step of episode 2: x_1 carries e_0
+    assert truncated.all()
+    plant = envs.setup.plant({"m": 100.0, "speed": 35.0, "road_class": "A"})
+    expected = np.sum(plant.Q[0] * plant.P0[0])
+    a = infos["road_class"] == "A"
+    assert 0.3 * n < a.sum() < 0.7 * n
+    assert -rewards[a].mean() == pytest.approx(expected, rel=0.25)
