@@ -82,6 +82,9 @@ class ControlBatch:
         The task (actuator, cost, observation, nominal plant).
     n : int
         Number of episodes.
+    per_episode : bool or None
+        Whether every episode has its own plant (:meth:`set_plants`; e.g. a design per episode); default: when
+        ``setup`` has a condition distribution.
 
     With ``setup.condition_distribution`` every episode has its own plant (:meth:`set_plants`); else all share
     the nominal plant. Observations are float32 copies: the state divided by its passive stationary RMS at the
@@ -89,12 +92,15 @@ class ControlBatch:
     (``"sensors"``); with a condition distribution the normalised condition follows.
     """
 
-    def __init__(self, setup: ControlSetup, n: int):
+    def __init__(self, setup: ControlSetup, n: int, per_episode: bool | None = None):
         self.setup = setup
         self.n = n
         nominal = setup.nominal_plant
-        self.per_episode = setup.condition_distribution is not None
-        self.n_conditions = len(setup.condition_distribution.names) if self.per_episode else 0
+        has_distribution = setup.condition_distribution is not None
+        self.per_episode = has_distribution if per_episode is None else bool(per_episode)
+        if has_distribution and not self.per_episode:
+            raise ValueError("a setup with a condition_distribution needs per_episode=True (a plant per episode)")
+        self.n_conditions = len(setup.condition_distribution.names) if has_distribution else 0
         self._load(np.arange(n) if self.per_episode else None, nominal)
         N = nominal.Phi.shape[-1]
         # two alternating buffers [x (N) | u (1) | y (3) | sqrt(w) y (3), sqrt(r) u (1)]; the step product writes
@@ -146,13 +152,17 @@ class ControlBatch:
         M[:, N, N + 7] = np.sqrt(self.setup.force_weight)
         return M
 
-    def set_plants(self, idx: np.ndarray, plant: DiscretePlant, condition_obs: np.ndarray) -> None:
-        """Give episodes ``idx`` the plant rows of ``plant`` (one per index) and their normalised conditions
-        ``(len(idx), k)`` (only with a condition distribution)."""
+    def set_plants(self, idx: np.ndarray, plant: DiscretePlant, condition_obs: np.ndarray | None = None) -> None:
+        """Give episodes ``idx`` the plant rows of ``plant`` (one per index, or one for all of them; e.g. from
+        :meth:`ControlSetup.plant <qcar_gym.control.setup.ControlSetup.plant>`) and, with a condition
+        distribution, their normalised conditions ``(len(idx), k)``."""
         if not self.per_episode:
-            raise ValueError("set_plants needs a setup with a condition_distribution (one plant per episode)")
+            raise ValueError("set_plants needs per_episode=True (one plant per episode)")
+        if self.n_conditions and condition_obs is None:
+            raise ValueError("with a condition distribution set_plants needs the episodes' normalised conditions")
         self._load(idx, plant)
-        self.condition_obs[idx] = condition_obs
+        if self.n_conditions:
+            self.condition_obs[idx] = condition_obs
         self._j = self._block  # the drawn-ahead road noise was shaped by the old plants: draw afresh
 
     # Episodes -----------------------------------------------------------------------------------

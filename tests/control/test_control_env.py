@@ -305,3 +305,25 @@ def test_an_autoreset_to_a_new_condition_uses_its_own_road_noise():
     a = infos["road_class"] == "A"
     assert 0.3 * n < a.sum() < 0.7 * n
     assert -rewards[a].mean() == pytest.approx(expected, rel=0.25)
+
+
+def test_the_core_takes_a_plant_per_episode_for_other_designs():
+    # what a co-design env needs: episodes with their own passive designs in one batch; each episode's
+    # passive cost has its design's law (the ride problem's metrics)
+    setup = ControlSetup()
+    designs = np.array([setup.design, [9_000.0, 800.0, 15_000.0, 700.0]])
+    n = 2000
+    core = ControlBatch(setup, n, per_episode=True)
+    idx = np.arange(n)
+    for j in range(2):  # a one-row plant serves every index given
+        core.set_plants(idx[j::2], setup.plant(designs=designs[j]))
+    rng = np.random.default_rng(0)
+    core.reset(idx, rng, clear_noise=True)
+    cost, _, _ = core.step(np.zeros(n), rng)
+    ride = qcar_gym.make_problem("ride").evaluate(designs)
+    for j in range(2):
+        expected = ride["AW_seat"][j] ** 2 + 0.1 * (3 * ride["SD_rms"][j] / 0.035) ** 2 + 0.1 * (3 * ride["DTL"][j]) ** 2
+        c = cost[j::2]
+        assert abs(c.mean() - expected) < 4 * c.std() / np.sqrt(len(c))
+    with pytest.raises(ValueError, match="per_episode=True"):
+        ControlBatch(setup, 2).set_plants(np.arange(2), setup.plant())
