@@ -4,8 +4,8 @@
 
     ``x <- x Phi^T + u Gamma^T + e``,   ``e = xi L^T``,   ``xi ~ N(0, I_r)``,
 
-with one shared plant (one GEMM per step) or one plant per episode (a condition drawn per episode: batched
-matrix-vector products). The standard normals are drawn from the caller's generator in blocks of several steps
+with one shared plant (one GEMM per step, which also gives the outputs and the stage cost) or one plant per
+episode (a condition or design per episode: batched matrix-vector products). The standard normals are drawn from the caller's generator in blocks of several steps
 (``rng.standard_normal((B * n, r))``, then one GEMM), so a step costs a handful of numpy calls. The single env
 (``n = 1``) and the vector env both run this class: same seed, same draws, same numbers.
 """
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qcar_gym.control.plant import N_AUG
 from qcar_gym.control.setup import ControlSetup, DiscretePlant
 from qcar_gym.envs.spaces import ACTION_TOLERANCE
 
@@ -50,14 +51,14 @@ def check_actions(actions, shape: tuple[int, ...]) -> np.ndarray:
 
 
 #: Columns of the core's state buffers: ``[x (16) | u | y (3) | sqrt(w) y (3) | sqrt(r) u]``.
-WIDTH = 16 + 1 + 3 + 4
+WIDTH = N_AUG + 1 + 3 + 4
 
 
 class _Views:
     """Fixed views of one state buffer ``(n, WIDTH)``."""
 
     def __init__(self, buf: np.ndarray):
-        N = 16
+        N = N_AUG
         self.buf, self.x, self.u, self.xu = buf, buf[:, :N], buf[:, N], buf[:, :N + 1]
         self.y, self.root_cost = buf[:, N + 1:N + 4], buf[:, N + 4:]
 
@@ -86,8 +87,7 @@ class ControlBatch:
         Whether every episode has its own plant (:meth:`set_plants`; e.g. a design per episode); default: when
         ``setup`` has a condition distribution.
 
-    With ``setup.condition_distribution`` every episode has its own plant (:meth:`set_plants`); else all share
-    the nominal plant. Observations are float32 copies: the state divided by its passive stationary RMS at the
+    Without per-episode plants all episodes share the nominal plant. Observations are float32 copies: the state divided by its passive stationary RMS at the
     nominal condition (``"state"``), or the noisy sensors so scaled and the last force over ``u_ref``
     (``"sensors"``); with a condition distribution the normalised condition follows.
     """
@@ -209,8 +209,9 @@ class ControlBatch:
         e, v = self._noise(rng)
         _rowmat(cur.buf, self._stepT, out=nxt.buf)
         nxt.x += e
-        cost = np.dot(nxt.root_cost * nxt.root_cost, self._ones)  # a matrix-vector product: cheaper than a
-        self._cur = 1 - self._cur  # reduction for small n
+        # the sum of squares as a matrix-vector product: cheaper than a reduction for small n
+        cost = np.dot(nxt.root_cost * nxt.root_cost, self._ones)
+        self._cur = 1 - self._cur
         self.t += 1
         if v is not None:
             self._v = v
@@ -228,7 +229,7 @@ class ControlBatch:
 
     def observations(self) -> np.ndarray:
         """Current observations, a fresh float32 ``(n, obs_dim)`` array."""
-        if not (self.sensors_obs or self.n_conditions):  # the state alone: one product, rounded once to float32
+        if not (self.sensors_obs or self.n_conditions):  # the state alone: one product, in float32
             return np.multiply(self.x, self._inv_scale, dtype=np.float32)
         obs = np.empty((self.n, self.obs_dim), dtype=np.float32)
         if self.sensors_obs:
