@@ -7,6 +7,9 @@ entry points: registering imports no env module).
 * ``qcar_gym/SeatSuspensionContext-v0`` -- :class:`~qcar_gym.envs.contextual.SeatSuspensionContextEnv` (a condition
   per episode), with :class:`~qcar_gym.envs.contextual.SeatSuspensionContextVectorEnv`.
 * ``qcar_gym/SeatSuspensionMO-v0`` -- :class:`~qcar_gym.envs.mo.SeatSuspensionMOEnv`, vector reward.
+* ``qcar_gym/SeatSuspensionControl-v0`` -- :class:`~qcar_gym.envs.control.SeatSuspensionControlEnv` (active or
+  semi-active control on a random road, 2 000 steps), with
+  :class:`~qcar_gym.envs.control.SeatSuspensionControlVectorEnv`.
 
 ``gymnasium.make("qcar_gym:qcar_gym/SeatSuspension-v0")`` imports the package first, so it needs no prior import.
 The stable-baselines3 adapters live in :mod:`qcar_gym.envs.sb3` (imported on demand: it pulls in torch).
@@ -23,6 +26,8 @@ ENV_SPECS: dict[str, tuple[str, str | None]] = {
     "qcar_gym/SeatSuspensionContext-v0": ("qcar_gym.envs.contextual:SeatSuspensionContextEnv",
                                           "qcar_gym.envs.contextual:SeatSuspensionContextVectorEnv"),
     "qcar_gym/SeatSuspensionMO-v0": ("qcar_gym.envs.mo:SeatSuspensionMOEnv", None),
+    "qcar_gym/SeatSuspensionControl-v0": ("qcar_gym.envs.control:SeatSuspensionControlEnv",
+                                          "qcar_gym.envs.control:SeatSuspensionControlVectorEnv"),
 }
 #: Ids registered by this package.
 ENV_IDS: tuple[str, ...] = tuple(ENV_SPECS)
@@ -35,7 +40,8 @@ for _id, (_entry, _vector) in ENV_SPECS.items():
 def __getattr__(name: str):
     lazy = {"SeatSuspensionEnv": "design", "SeatSuspensionVectorEnv": "design",
             "SeatSuspensionContextEnv": "contextual", "SeatSuspensionContextVectorEnv": "contextual",
-            "SeatSuspensionMOEnv": "mo", "action_to_design": "spaces", "design_to_action": "spaces"}
+            "SeatSuspensionMOEnv": "mo", "SeatSuspensionControlEnv": "control",
+            "SeatSuspensionControlVectorEnv": "control", "action_to_design": "spaces", "design_to_action": "spaces"}
     if name not in lazy:
         raise AttributeError(f"module 'qcar_gym.envs' has no attribute {name!r}")
     import importlib
@@ -43,5 +49,6 @@ def __getattr__(name: str):
     return getattr(importlib.import_module(f"qcar_gym.envs.{lazy[name]}"), name)
 
 
-__all__ = ["ENV_IDS", "ENV_SPECS", "SeatSuspensionContextEnv", "SeatSuspensionContextVectorEnv", "SeatSuspensionEnv",
-           "SeatSuspensionMOEnv", "SeatSuspensionVectorEnv", "action_to_design", "design_to_action"]
+__all__ = ["ENV_IDS", "ENV_SPECS", "SeatSuspensionContextEnv", "SeatSuspensionContextVectorEnv",
+           "SeatSuspensionControlEnv", "SeatSuspensionControlVectorEnv", "SeatSuspensionEnv", "SeatSuspensionMOEnv",
+           "SeatSuspensionVectorEnv", "action_to_design", "design_to_action"]
