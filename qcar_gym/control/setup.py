@@ -157,7 +157,7 @@ class ControlSetup:
 
     def __post_init__(self) -> None:
         from qcar_gym.problems.conditions import ConditionSpace
-        from qcar_gym.problems.ride.problem import make_ride_problem
+        from qcar_gym.problems.ride.problem import RideProblem, make_ride_problem
 
         check_actuator(self.actuator)
         if not isinstance(self.observation, str) or self.observation not in OBSERVATIONS:
@@ -184,7 +184,7 @@ class ControlSetup:
                                                        for i, v in enumerate(noise)))
         if self.condition_distribution is not None and not (
                 isinstance(self.condition_distribution, ConditionSpace)
-                and self.condition_distribution.problem == "ride"):
+                and self.condition_distribution.names == RideProblem.condition_space.names):
             raise ValueError("condition_distribution must be the ride problem's ConditionSpace "
                              "(qcar_gym.condition_space('ride') or a restriction of it) or None, "
                              f"got {self.condition_distribution!r}")
@@ -237,7 +237,7 @@ class ControlSetup:
         designs : array-like (b, 4) or (4,), optional
             Passive designs inside the box (default :attr:`design`).
         """
-        from qcar_gym.problems.conditions import condition_space
+        from qcar_gym.problems.registry import condition_space
 
         X = None if designs is None else as_designs(designs, self.params)
         b = None if X is None else X.shape[0]

@@ -12,7 +12,7 @@ from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from qcar_gym.control.core import ControlBatch, check_actions
+from qcar_gym.envs.control_core import ControlBatch, check_actions
 from qcar_gym.control.setup import ControlSetup
 from qcar_gym.envs.vector_autoreset import check_num_envs, parse_autoreset_mode
 
@@ -97,7 +97,7 @@ class SeatSuspensionControlEnv(gym.Env[np.ndarray, np.ndarray]):
     rho_sd=0.1, rho_td=0.1, rho_u=0.01, u_ref=1000.0, u_max=None, c_min=250.0, c_max=3000.0,
     sensor_noise=(0.05, 0.05, 5e-4, 0.01), params=None)``: see :class:`~qcar_gym.control.setup.ControlSetup`
     (``design=None`` is the ride problem's ``AW_seat`` reference optimum at the nominal condition). The vector env
-    is :class:`SeatSuspensionControlVectorEnv`; for stable-baselines3 :mod:`qcar_gym.control.sb3`.
+    is :class:`SeatSuspensionControlVectorEnv`; for stable-baselines3 :mod:`qcar_gym.envs.sb3`.
 
     ## Version History
     * v0: initial version (qcar-gym 0.1.0).

@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode
 from scipy.integrate import solve_ivp
 
 import qcar_gym
-from qcar_gym.control.core import ControlBatch
+from qcar_gym.envs.control_core import ControlBatch
 from qcar_gym.control.plant import continuous_model
 from qcar_gym.control.setup import ControlSetup
 from qcar_gym.envs.control import SeatSuspensionControlEnv, SeatSuspensionControlVectorEnv

@@ -124,7 +124,7 @@ def test_clipped_optimal_beats_passive_and_the_semi_active_laws_stay_in_range():
 def test_sb3_adapter_episodes_and_a_ppo_update():
     sb3 = pytest.importorskip("stable_baselines3")
     torch = pytest.importorskip("torch")
-    from qcar_gym.control.sb3 import ControlVecEnv
+    from qcar_gym.envs.sb3 import ControlVecEnv
 
     venv = ControlVecEnv(4, T=5)
     venv.seed(3)
@@ -150,18 +150,18 @@ def test_missing_stable_baselines3_names_the_rl_extra(monkeypatch):
     from qcar_gym.utils.extras import MissingExtraError
 
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)
-    for name in ("stable_baselines3.common.vec_env", "stable_baselines3.common", "qcar_gym.control.sb3",
+    for name in ("stable_baselines3.common.vec_env", "stable_baselines3.common", "qcar_gym.envs.sb3",
                  "qcar_gym.envs.sb3"):
         monkeypatch.delitem(sys.modules, name, raising=False)
-    with pytest.raises(MissingExtraError, match=r'qcar_gym.control.sb3.*pip install "qcar-gym\[rl\]"'):
-        importlib.import_module("qcar_gym.control.sb3")
+    with pytest.raises(MissingExtraError, match=r'qcar_gym.envs.sb3.*pip install "qcar-gym\[rl\]"'):
+        importlib.import_module("qcar_gym.envs.sb3")
 
 
 def test_sb3_adapter_docstring_example_runs():
     pytest.importorskip("stable_baselines3")
     import doctest
 
-    import qcar_gym.control.sb3 as module
+    import qcar_gym.envs.sb3 as module
 
     result = doctest.testmod(module)
     assert result.attempted > 0 and result.failed == 0

@@ -1,6 +1,6 @@
 """The baselines' expected episode returns, exact and Monte Carlo, per actuator: the table of ``docs/control.md``.
 
-    python -m qcar_gym.control.table [--episodes 1000] [--seed 0] [--skyhook-grid]
+    python -m qcar_gym.reports.control_table [--episodes 1000] [--seed 0] [--skyhook-grid]
 
 For each configuration (actuator, observation) at the nominal condition and every baseline of
 :func:`qcar_gym.control.policies.baselines`: the exact expected return (linear closed loops; a clipping law's
