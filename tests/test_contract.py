@@ -19,7 +19,7 @@ from qcar_gym.problems.registry import register_problem, unregister_problem
 
 #: Keywords that keep each problem's reference solves cheap (the robust problem on 2 + 2 masses).
 CHEAP = {"paper": {}, "ride": {}, "robust": {"distribution": {"kind": "uniform", "nodes": 2, "worst_points": 2}},
-         "toy": {}}
+         "codesign": {}, "toy": {}}
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -31,7 +31,7 @@ def toy():
 
 
 def _names():
-    return ["paper", "ride", "robust", "toy"]
+    return ["paper", "ride", "robust", "codesign", "toy"]
 
 
 def test_every_registered_problem_is_covered():

@@ -3,7 +3,7 @@ its envs), so registering imports nothing.
 
 >>> import qcar_gym
 >>> qcar_gym.problem_names()
-('paper', 'ride', 'robust')
+('paper', 'ride', 'robust', 'codesign')
 >>> prob = qcar_gym.make_problem("ride", road_class="D", speed=15.0)
 
 A third-party package registers its problems either by calling :func:`register_problem` or through the entry-point
@@ -161,6 +161,8 @@ register_problem("ride", "qcar_gym.problems.ride.problem:make_ride_problem",
                  description="constrained random-road ride comfort (ISO 8608 road, ISO 2631-1 Wk)")
 register_problem("robust", "qcar_gym.problems.robust.problem:make_robust_problem",
                  description="a base problem's metrics over a driver-mass distribution (mean or worst case)")
+register_problem("codesign", "qcar_gym.problems.codesign.problem:make_codesign_problem",
+                 description="passive design for the LQR-controlled closed loop (active control co-design)")
 
 __all__ = ["ENTRY_POINT_GROUP", "ProblemSpec", "condition_space", "make_problem", "problem_names", "problem_spec",
            "reference_for", "register_problem", "unregister_problem"]
