@@ -1,4 +1,4 @@
-"""Ride-comfort and road-holding metrics of docs/problem.md, as pure batched functions.
+"""Ride-comfort and road-holding metrics of docs/model.md, as pure batched functions.
 
 On a sampled response (``(n, n_samples)`` arrays, step ``dt``), integrals use the trapezoid rule:
 
@@ -24,7 +24,7 @@ METRIC_UNITS: dict[str, str] = {"HA": "m^2/s^3", "CF": "1", "SD": "m^2 s", "TD":
                                 "VDV": "m/s^1.75", "J_mixed": "1"}
 #: The objectives combined in the mixed objective (global criterion method, paper eq. 5).
 MIXED_TERMS: tuple[str, ...] = ("HA", "CF", "SD", "TD")
-#: Units of the step-road metrics (docs/problem.md): HA, SMA = 1/2 int a^2 dt -> m^2/s^3; SD, TD = 1/2 int
+#: Units of the step-road metrics (docs/model.md): HA, SMA = 1/2 int a^2 dt -> m^2/s^3; SD, TD = 1/2 int
 #: (displacement)^2 dt -> m^2 s; VDV = (int a_t^4 dt)^(1/4) -> m/s^1.75; CF and J_mixed are dimensionless.
 METRIC_UNITS: dict[str, str] = {"HA": "m²/s³", "CF": "-", "SD": "m²·s", "TD": "m²·s", "SMA": "m²/s³",
                                 "VDV": "m/s^1.75", "J_mixed": "-"}

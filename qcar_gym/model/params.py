@@ -1,6 +1,6 @@
 """Model parameters of the quarter car with seated driver (paper preset and overrides).
 
-All values are SI. The paper preset follows the project's problem statement ``docs/problem.md`` (the paper's
+All values are SI. The paper preset follows the project's problem statement ``docs/model.md`` (the paper's
 text lost every ``0`` digit; that page is the project's reading of it).
 """
 
@@ -17,7 +17,7 @@ DESIGN_NAMES: tuple[str, str, str, str] = ("k_c", "c_c", "k_s", "c_s")
 #: Units of the design variables.
 DESIGN_UNITS: tuple[str, str, str, str] = ("N/m", "N s/m", "N/m", "N s/m")
 
-# Cushion ranges from Wan & Schimmels (1997) as read in docs/problem.md.
+# Cushion ranges from Wan & Schimmels (1997) as read in docs/model.md.
 _K_C_RANGE = (2_500.0, 20_000.0)
 _C_C_RANGE = (131.59, 1_649.3)
 

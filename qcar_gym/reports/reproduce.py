@@ -139,7 +139,7 @@ def reproduce(out: str | pathlib.Path = "paper_out", prob: Problem | None = None
         f"Paper preset, road step h = {prob.params.h:g} m, T = {prob.params.T:g} s, dt = {prob.params.dt:g} s. "
         "Each optimum is the project's deterministic reference solver's global minimum over the design box. "
         "Units: designs in N/m and N s/m; HA, SMA = 1/2 int a^2 dt in m^2/s^3; SD, TD = 1/2 int d^2 dt in m^2 s; "
-        "VDV in m/s^1.75; CF and J_mixed are dimensionless (definitions: docs/problem.md).\n\n"
+        "VDV in m/s^1.75; CF and J_mixed are dimensionless (definitions: docs/model.md).\n\n"
         + table_markdown(rows)
     )
     csv_path = out / "table1.csv"

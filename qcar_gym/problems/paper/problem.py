@@ -286,7 +286,7 @@ def make_paper_problem(preset: str = "paper", *, road: "str | Road" = "step", ro
     Parameters
     ----------
     preset : str
-        ``"paper"`` (the reading of the paper in ``docs/problems.md``).
+        ``"paper"`` (the reading of the paper in ``docs/model.md``).
     road : str or Road
         ``"step"`` (the paper's scenario, height ``h``), ``"bump"``, ``"iso8608"``, or a road object.
     road_kwargs : dict, optional
