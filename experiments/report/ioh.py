@@ -12,9 +12,11 @@ format version 0.3.3 and later) writes: ``version``, ``suite``, ``function_id``,
 evals, best {evals, y, x}}]}]``; it is written with :func:`json.dumps` (valid JSON: ``ioh`` 0.4.2 itself
 writes ``algorithm.info`` unescaped). The ``.dat`` file follows IOHanalyzer's data-format documentation
 (https://iohprofiler.github.io/IOHanalyzer/data/, "Raw-data" and "Logging Events"): each run is a block that
-starts with the header line ``evaluations raw_y``; a row is written at every evaluation that improves the
-best-so-far value (the first evaluation included) and the block ends with the run's last evaluation, so the
-best-so-far curve of every run is exactly the running minimum of its ``raw_y`` column.
+starts with the header line ``evaluations raw_y``; its rows are the ones ``ioh``'s own Analyzer logger writes
+(its ``ON_IMPROVEMENT`` trigger): the run's first evaluation, every evaluation that improves the best-so-far value,
+and the run's last evaluation with its own value (not the best so far), so every run starts at ``evaluations = 1``
+(the row by which IOHanalyzer and ``iohinspector`` number runs) and the best-so-far curve of every run is exactly
+the running minimum of its ``raw_y`` column.
 
 The value exported (``scale``) is, by default, ``f / f_ref`` (``"ratio"``: 1 at the reference optimum, so
 IOHanalyzer's targets are comparable across problems whose raw values span 1e-6 .. 1e1), or the gap
@@ -23,12 +25,13 @@ round-trip ``repr`` (17 significant digits at most), so nothing is lost (``ioh``
 which loses SD and TD ~ 1e-5). The export is minimisation (``"maximization": false``); every run of a pair is
 instance 1 (the problem is deterministic; runs differ by their seed, recorded in the run files).
 
-Constrained problems (the ride problem): only FEASIBLE evaluations count, as in the report. A run's block has a
-row at every evaluation that improves the best FEASIBLE value (so its first row is its first feasible improvement,
-not necessarily evaluation 1) and ends with its last evaluation carrying the best feasible value so far; the
-running minimum of ``raw_y`` is again exactly the trace's best-so-far (``History.best``). A run that never found a
-feasible design is one row at its last evaluation with ``raw_y`` = ``inf`` (it reaches no target) and meta
-``best`` ``{"evals": nfev, "y": null, "x": null}`` (strict JSON has no infinity).
+Constrained problems (the ride problem): only FEASIBLE evaluations count, as in the report. An infeasible
+evaluation's value is written as ``inf`` (it reaches no target; the format's numbers are floats, and ``inf`` is read
+as infinity by IOHanalyzer's R reader and by ``iohinspector``'s polars reader), so the rows are the same rule over
+the feasible values: evaluation 1 (``inf`` when infeasible), every improvement of the best FEASIBLE value, and the
+last evaluation; the running minimum of ``raw_y`` is the trace's best feasible value so far (``History.best``). A
+run that never found a feasible design has meta ``best`` ``{"evals": nfev, "y": null, "x": null}`` (strict JSON has
+no infinity).
 """
 
 from __future__ import annotations
@@ -66,13 +69,15 @@ def scaled(f: np.ndarray, f_ref: float, scale: str) -> np.ndarray:
 
 
 def improvement_rows(y: np.ndarray) -> np.ndarray:
-    """0-based indices of the evaluations written for one run: best-so-far improvements, then the last one."""
+    """0-based indices of the evaluations written for one run, as ``ioh``'s Analyzer logger picks them: the first
+    evaluation, every one that improves the best-so-far value, and the last one."""
     y = np.asarray(y, dtype=float)
     if y.size == 0:
         return np.empty(0, dtype=int)
     best_before = np.concatenate([[np.inf], np.minimum.accumulate(y)[:-1]])
-    rows = np.flatnonzero(y < best_before)
-    return rows if rows.size and rows[-1] == y.size - 1 else np.append(rows, y.size - 1)  # none: all inf
+    keep = y < best_before
+    keep[0] = keep[-1] = True
+    return np.flatnonzero(keep)
 
 
 @dataclass(frozen=True)
@@ -123,8 +128,8 @@ def export(run_dir: str | pathlib.Path, out: str | pathlib.Path, *, scale: str =
         constrained = items[0][0].problem.constrained
         for run, row, tr in items:
             y = scaled(tr["f"], float(row["f_ref"]), scale)
-            if constrained:  # only feasible evaluations count; every row carries the best feasible value so far
-                y = np.minimum.accumulate(np.where(tr["violation"] == 0, y, np.inf))
+            if constrained:  # only feasible evaluations count: an infeasible one is written as inf
+                y = np.where(tr["violation"] == 0, y, np.inf)
             rows = improvement_rows(y)
             blocks.append(" ".join(ATTRIBUTES) + "\n" + "".join(f"{i + 1} {float(y[i])!r}\n" for i in rows))
             b = int(np.argmin(y))

@@ -80,6 +80,9 @@ def test_scales_improvements_and_errors(sweep, tmp_path):
     _, out = sweep
     np.testing.assert_array_equal(ioh_export.improvement_rows(np.array([3.0, 4.0, 2.0, 2.0, 5.0])), [0, 2, 4])
     np.testing.assert_array_equal(ioh_export.improvement_rows(np.array([3.0, 1.0])), [0, 1])
+    # ioh's Analyzer: the first evaluation even when it reaches nothing, and the last one even when it is worse
+    np.testing.assert_array_equal(ioh_export.improvement_rows(np.array([np.inf, np.inf, 2.0, 3.0, 4.0])), [0, 2, 4])
+    np.testing.assert_array_equal(ioh_export.improvement_rows(np.array([np.inf])), [0])
     np.testing.assert_allclose(ioh_export.scaled(np.array([2.0, 3.0]), 2.0, "gap"), [0.0, 0.5])
     with pytest.raises(ValueError, match="scale='log'"):
         ioh_export.export(out, tmp_path / "x", scale="log")

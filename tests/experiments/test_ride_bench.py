@@ -224,9 +224,37 @@ def test_ioh_export_of_a_ride_sweep_counts_only_feasible_evaluations(ride_sweep,
         step = np.searchsorted(evals, np.arange(1, 41), side="right") - 1
         got = np.where(step >= 0, np.minimum.accumulate(y)[np.maximum(step, 0)], np.inf)
         np.testing.assert_allclose(got, want, rtol=1e-12)
-        assert evals[-1] == 40
+        assert evals[0] == 1 and evals[-1] == 40  # ioh's rows: the first and the last evaluation of every run
+        last = (tr["f"][-1] - f_ref) / abs(f_ref) if tr["violation"][-1] == 0 else np.inf
+        assert y[-1] == pytest.approx(last, rel=1e-12)  # the last row is the last evaluation's own value
         meta = back[(run.optimizer.name, run.problem.name)]["meta"]["scenarios"][0]["runs"][run.seed_index]
         if r["feasible"] == "False":
-            assert list(y) == [np.inf] and meta["best"] == {"evals": 40, "y": None, "x": None}
+            assert list(y) == [np.inf, np.inf] and meta["best"] == {"evals": 40, "y": None, "x": None}
         else:
             assert meta["best"]["y"] == pytest.approx(float(r["gap"]), rel=1e-12)
+
+
+def test_ioh_export_of_a_ride_sweep_loads_in_iohinspector(ride_sweep, tmp_path):
+    """IOHprofiler's own analysis package numbers runs by their ``evaluations == 1`` row: it loads every run,
+    with the same best-so-far values as the traces (feasible only), infeasible ones as no value reached."""
+    iohinspector = pytest.importorskip("iohinspector")
+    from experiments.report import ioh as ioh_export
+
+    out, _, rows = ride_sweep
+    ioh_export.export(out, tmp_path / "ioh", scale="gap")
+    manager = iohinspector.DataManager()
+    manager.add_folder(str(tmp_path / "ioh"))
+    assert manager.n_runs == len(rows)
+    data = manager.load(monotonic=False, include_meta_data=True)
+    for r in rows:
+        got = data.filter((data["algorithm_name"] == r["optimizer"]) & (data["function_name"] == r["problem"]))
+        run_ids = sorted(set(got["run_id"].to_list()))
+        assert len(run_ids) == 2  # both seeds of the pair
+        this = got.filter(got["run_id"] == run_ids[int(r["seed_index"])]).sort("evaluations")
+        tr = _trace(out, r)
+        f_ref = float(r["f_ref"])
+        ok = tr["violation"] == 0
+        want = np.minimum.accumulate(np.where(ok, (tr["f"] - f_ref) / abs(f_ref), np.inf))
+        evals = this["evaluations"].to_numpy().astype(int)
+        assert evals[0] == 1 and evals[-1] == 40
+        np.testing.assert_allclose(np.minimum.accumulate(this["raw_y"].to_numpy()), want[evals - 1], rtol=1e-12)
