@@ -19,8 +19,8 @@ from .api import minimize
 from .base import Optimizer
 from .budget import BudgetedObjective, BudgetExhausted, Evaluation, OutsideBoxError, Progress
 from .env_objective import env_objective
-from .registry import available, get_optimizer, register
+from .registry import available, constrained_methods, constraint_handling, get_optimizer, register
 from .result import History, OptimizeResult
 
 __all__ = ["BudgetExhausted", "BudgetedObjective", "Evaluation", "History", "OptimizeResult", "Optimizer",
-           "OutsideBoxError", "Progress", "available", "env_objective", "get_optimizer", "minimize", "register"]
+           "OutsideBoxError", "Progress", "available", "constrained_methods", "constraint_handling", "env_objective", "get_optimizer", "minimize", "register"]

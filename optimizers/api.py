@@ -9,7 +9,7 @@ import numpy as np
 from .box import as_bounds
 from .checks import is_int
 from .budget import BudgetedObjective, BudgetExhausted, Callback
-from .registry import get_optimizer, make_options
+from .registry import constrained_methods, constraint_handling, get_optimizer, make_options
 from .result import OptimizeResult
 from .seeding import as_generator
 
@@ -35,7 +35,9 @@ def minimize(name: str, f: Callable[[np.ndarray], np.ndarray], bounds, *, budget
         ``g(X) -> (n, k)``, ``g <= 0`` feasible, finite values. One evaluation is ``f`` and ``g`` on the same
         design (both called once per batch by the shared wrapper). ``cmaes`` uses pycma's augmented
         Lagrangian (``cma.ConstrainedFitnessAL``), ``de`` scipy's ``NonlinearConstraint``, ``ga``/``random``/
-        ``rl`` Deb's feasibility rule (:mod:`optimizers.feasibility`).
+        ``rl`` Deb's feasibility rule (:mod:`optimizers.feasibility`), ``multistart`` SLSQP local runs
+        (:func:`optimizers.constraint_handling` lists them); a method that cannot use constraints (the peer
+        adapters, user functions) raises ``ValueError``.
     callback : callable, optional
         ``callback(progress)`` with an :class:`~optimizers.budget.Progress` after every evaluated batch;
         returning ``True`` stops the run.
@@ -57,6 +59,10 @@ def minimize(name: str, f: Callable[[np.ndarray], np.ndarray], bounds, *, budget
     if constraints is not None and not callable(constraints):
         raise ValueError(f"constraints={constraints!r} is not callable; allowed: None or a function "
                          f"(n, d) -> (n, k), <= 0 feasible")
+    if constraints is not None and not cls.uses_constraints(opts):
+        raise ValueError(f"optimizer {name!r} cannot use constraints with options {options} (it would search as "
+                         f"if there were none); methods that use them: "
+                         f"{ {m: constraint_handling()[m] for m in constrained_methods()} }")
     if not is_int(budget) or budget < 1:
         raise ValueError(f"budget={budget!r}; allowed: an int >= 1")
     rng = as_generator(seed)

@@ -28,7 +28,8 @@ class Optimizer(abc.ABC):
     Constraints: ``objective.constrained`` says whether the run has them; ``objective.evaluate(X)`` returns
     ``f``, the constraint values ``g (n, k)`` and the total violations of a batch in one evaluation. A method
     that only uses ``objective(X)`` (the default loop) still gets the wrapper's Deb-rule ``res.x`` (best
-    feasible, else least violating), but its search ignores the constraints; the built-ins all use them.
+    feasible, else least violating), but its search ignores the constraints; such a method leaves
+    :attr:`constraint_handling` ``None`` and is refused constraints. The built-ins all use them.
 
     Parameters
     ----------
@@ -49,6 +50,9 @@ class Optimizer(abc.ABC):
     #: Optional top-level packages the method imports when it runs (an extra of the package): a config that uses
     #: the method is refused at load, naming the extra, when one is missing.
     requires: ClassVar[tuple[str, ...]] = ()
+    #: How the method uses constraints ``g(X) <= 0`` (one line, listed by :func:`optimizers.constraint_handling`),
+    #: or ``None``: it searches as if there were none, so :func:`optimizers.minimize` refuses constraints for it.
+    constraint_handling: ClassVar[str | None] = None
 
     def __init__(self, bounds: np.ndarray, budget: int, rng: np.random.Generator, options):
         self.bounds = bounds
@@ -56,6 +60,11 @@ class Optimizer(abc.ABC):
         self.budget = budget
         self.rng = rng
         self.options = options
+
+    @classmethod
+    def uses_constraints(cls, options) -> bool:
+        """Whether a run with these options uses constraints (default: :attr:`constraint_handling` is set)."""
+        return cls.constraint_handling is not None
 
     def ask(self) -> np.ndarray:
         """Next batch of designs to evaluate, shape ``(n, d)``, inside the box."""

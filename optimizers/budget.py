@@ -85,6 +85,18 @@ class Evaluation:
 Callback = Callable[[Progress], bool | None]
 
 
+def _real(values, what: str) -> np.ndarray:
+    """``values`` as a float array; complex ones (whose imaginary part a cast would drop) raise ``ValueError``."""
+    raw = np.asarray(values)
+    if np.iscomplexobj(raw):
+        raise ValueError(f"{what} returned complex values (dtype {raw.dtype}); allowed: real numbers (take the "
+                         f"real part or the modulus yourself if that is what you mean)")
+    try:
+        return np.array(raw, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} returned values that are not numbers ({exc}); allowed: real numbers") from None
+
+
 class BudgetedObjective:
     """Budget-, box-, constraint- and history-keeping view of a batched objective ``f: (n, d) -> (n,)``.
 
@@ -194,7 +206,7 @@ class BudgetedObjective:
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
         m = X.shape[0]
-        fX = np.array(self._f(self._read_only(X)), dtype=float)
+        fX = _real(self._f(self._read_only(X)), "objective")
         if fX.shape != (m,):
             raise ValueError(f"objective returned shape {fX.shape} for a batch of {m}; allowed: ({m},)")
         if not np.all(np.isfinite(fX)):
@@ -202,7 +214,7 @@ class BudgetedObjective:
             raise ValueError(f"objective returned f={float(fX[i])!r} at x={X[i].tolist()}; allowed: finite values")
         if self._g is None:
             return Evaluation(fX, np.zeros((m, 0)), np.zeros(m))
-        G = np.array(self._g(self._read_only(X)), dtype=float)
+        G = _real(self._g(self._read_only(X)), "constraints")
         k = self.n_constraints
         if G.ndim != 2 or G.shape[0] != m or G.shape[1] < 1 or (k > 0 and G.shape[1] != k):
             want = f"({m}, {k})" if k > 0 else f"({m}, k) with k >= 1"

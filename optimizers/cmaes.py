@@ -128,6 +128,8 @@ class CMAES(Optimizer):
     budget is spent the run ends there and ``message`` names the criteria.
     """
 
+    constraint_handling = "pycma's augmented Lagrangian (cma.ConstrainedFitnessAL)"
+
     Options = CMAESOptions
 
     def __init__(self, bounds, budget, rng, options):

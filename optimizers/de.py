@@ -83,6 +83,8 @@ class DifferentialEvolution(Optimizer):
     carried through scipy and re-raised.
     """
 
+    constraint_handling = "scipy's NonlinearConstraint (Lampinen's feasibility rule)"
+
     Options = DEOptions
 
     def run(self, objective) -> str | None:

@@ -35,12 +35,6 @@ def env_objective(env, *, seed: int = 0, **env_kwargs) -> tuple[Callable[[np.nda
         Seed of the first ``reset``; later resets continue the env's own random stream, so the objective
         is a deterministic function of the sequence of calls. It is the env's seed, not the optimiser's: on an
         env that draws a random road per episode, pass a different ``seed`` per run to vary the roads.
-
-    Notes
-    -----
-    The env receives actions in its action space's dtype (``float32`` for ``SeatSuspension-v0``), so ``f``
-    evaluates ``X`` rounded to that precision (about 1e-7 relative) while an optimiser's history records the
-    ``float64`` ``X`` it asked for.
     **env_kwargs
         Passed to ``gymnasium.make`` (only with an id).
 
@@ -52,6 +46,12 @@ def env_objective(env, *, seed: int = 0, **env_kwargs) -> tuple[Callable[[np.nda
         are discarded.
     bounds : ndarray (d, 2)
         The (single-env) action box, e.g. ``[-1, 1]^d``.
+
+    Notes
+    -----
+    The env receives actions in its action space's dtype (``float32`` for ``SeatSuspension-v0``), so ``f``
+    evaluates ``X`` rounded to that precision (about 1e-7 relative) while an optimiser's history records the
+    ``float64`` ``X`` it asked for.
     """
     if isinstance(env, str):
         env = gym.make(env, **env_kwargs)

@@ -20,7 +20,7 @@ from .ga_operators import (
 )
 from .registry import register
 
-#: Presets. ``paper``: the reading of the paper in docs/problem.md (30 bits/parameter, P_c 0.1, P_m 0.02; its population
+#: Presets. ``paper``: the reading of the paper in docs/model.md (30 bits/parameter, P_c 0.1, P_m 0.02; its population
 #: size is lost, Goldberg's 30 is used). ``goldberg``: Goldberg's (1989) SGA example settings (population 30,
 #: P_c 0.6) with his mutation rule P_m = 1/L: his 0.0333 is 1/L for *his* 30-bit string; here a string is
 #: L = d * bits = 120 bits on the paper's 4-D problem, so P_m = 1/120 ~ 0.0083 (one flip per string on
@@ -109,7 +109,7 @@ class GeneticAlgorithm(Optimizer):
     crossover of consecutive pairs with probability ``p_crossover``, bit-flip mutation with probability
     ``p_mutation`` per bit, optional elitism. The initial population is uniform random bits.
 
-    Defaults: preset ``"paper"`` = 30 bits/parameter, P_c 0.1, P_m 0.02 (the reading of the paper in docs/problem.md),
+    Defaults: preset ``"paper"`` = 30 bits/parameter, P_c 0.1, P_m 0.02 (the reading of the paper in docs/model.md),
     population 30 (lost in the paper; Goldberg's SGA value). Preset ``"goldberg"``: population 30,
     P_c 0.6, P_m = 1/L (Goldberg 1989's SGA example and mutation rule; 1/120 ~ 0.0083 for 4 x 30 bits).
     Preset ``"matlab"``: a reading of MATLAB ``ga``'s defaults (population 50, 3 elites, P_c 0.8, P_m = 1/L;
@@ -120,6 +120,8 @@ class GeneticAlgorithm(Optimizer):
     penalty-free scalar of the population (``f`` if feasible, worst feasible ``f`` of the population plus the
     total violation if not), turned into fitness as above; elites are the best by Deb's rule.
     """
+
+    constraint_handling = "Deb's feasibility rule in selection (penalty-free scalar) and elitism"
 
     Options = GAOptions
 

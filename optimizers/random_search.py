@@ -39,6 +39,8 @@ class RandomSearch(Optimizer):
     (:mod:`optimizers.feasibility`): the best feasible one, or the least violating while none is feasible.
     """
 
+    constraint_handling = "Deb's feasibility rule picks the best design"
+
     Options = RandomOptions
 
     def ask(self) -> np.ndarray:

@@ -42,6 +42,16 @@ def available() -> tuple[str, ...]:
     return tuple(sorted(_REGISTRY))
 
 
+def constraint_handling() -> dict[str, str | None]:
+    """``{name: how it uses constraints}`` of the built-in methods (``None``: it cannot, and is refused them)."""
+    return {name: _REGISTRY[name].constraint_handling for name in available()}
+
+
+def constrained_methods() -> tuple[str, ...]:
+    """The built-in methods that use constraints."""
+    return tuple(name for name, how in constraint_handling().items() if how is not None)
+
+
 def get_optimizer(name: str) -> type[Optimizer]:
     """The class for a method name (see the module docstring for the accepted forms).
 

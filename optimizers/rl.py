@@ -231,6 +231,8 @@ class ReinforcementLearning(Optimizer):
     stable-baselines3 are the ``rl`` extra (``pip install "qcar-gym[rl]"``), imported only by a run.
     """
 
+    constraint_handling = "Deb's penalty-free scalar as the reward"
+
     requires = ("torch", "stable_baselines3")
 
     Options = RLOptions

@@ -196,13 +196,31 @@ def config_from_dict(data: dict, *, check_methods: bool = True) -> ExperimentCon
     name = exp.get("name", ExperimentConfig.name)
     if not isinstance(name, str):
         raise ValueError(f"experiment.name must be a string, got {name!r}")
+    problems = tuple(parse_problem(i, t) for i, t in enumerate(lists["problems"]))
+    optimizer_specs = tuple(parse_optimizer(i, t, check_methods) for i, t in enumerate(lists["optimizers"]))
+    if check_methods:
+        check_constraint_use(problems, optimizer_specs)
     return ExperimentConfig(
-        problems=tuple(parse_problem(i, t) for i, t in enumerate(lists["problems"])),
-        optimizers=tuple(parse_optimizer(i, t, check_methods) for i, t in enumerate(lists["optimizers"])),
+        problems=problems,
+        optimizers=optimizer_specs,
         budget=exp.get("budget", ExperimentConfig.budget), seeds=exp.get("seeds", ExperimentConfig.seeds),
         master_seed=exp.get("master_seed", ExperimentConfig.master_seed), out=exp.get("out", ExperimentConfig.out),
         name=name,
         amortised=tuple(parse_amortised(i, t, check_methods) for i, t in enumerate(lists["amortised"])))
+
+
+def check_constraint_use(problems, optimizer_specs) -> None:
+    """Refuse an optimiser that cannot use constraints on a problem that has them (it would search as if there
+    were none), naming both."""
+    from optimizers.registry import constrained_methods, get_optimizer, make_options
+
+    constrained = [p.name for p in problems if p.constrained]
+    for i, o in enumerate(optimizer_specs):
+        cls = get_optimizer(o.method)
+        if constrained and not cls.uses_constraints(make_options(cls, o.kwargs)):
+            raise ValueError(f"optimizers[{i}] (optimiser {o.name!r}, method {o.method!r}) cannot use constraints "
+                             f"with these options, and problems {constrained} have them; methods that use them: "
+                             f"{list(constrained_methods())}")
 
 
 def default_config_text() -> str:
