@@ -31,7 +31,7 @@ def pair_key(pair: Sequence[str]) -> str:
 def cache_key(prob, options: FrontOptions) -> str:
     """The key of a problem's fronts in the shipped file: fingerprint, method version and settings."""
     return (f"{prob.fingerprint()}|v{FRONT_VERSION}|{options.n_eps},{options.grid},{options.starts},"
-            f"{options.refine},{options.neighbours}")
+            f"{options.refine},{options.neighbours},{options.coverage:g},{options.max_points}")
 
 
 @functools.lru_cache(maxsize=1)
@@ -52,8 +52,8 @@ def check_pair(prob, pair) -> tuple[str, str]:
 
 def compute_front(prob, pair, *, options: FrontOptions = FrontOptions(), progress: Callable | None = None) -> Front:
     """Compute the reference front of ``prob`` for ``pair`` now (no cache), subject to the problem's own
-    constraints when it has any (``g <= 0`` feasible). ``progress(message)`` is called after each ε
-    sub-problem and refinement pass."""
+    constraints when it has any (``g <= 0`` feasible). ``progress(event)`` is called after each step with a
+    :class:`~qcar_gym.references.pareto.FrontProgress` (its ``str()`` is a line for people)."""
     pair = check_pair(prob, pair)
     return epsilon_front(prob.objectives(pair), prob.bounds, pair=pair, constraints=prob.constraint_function(),
                          options=options, progress=progress)

@@ -17,6 +17,9 @@ Method (deterministic, no randomness). For a pair ``(f_a, f_b)`` of batched obje
    (of either sweep, in normalised objective space), pass after pass until no point improves (at most
    ``refine`` passes): a continuation along the front that catches a polish stuck on a bound.
 5. Points dominated by another point of either sweep are removed.
+6. Coverage: the gaps between neighbours are filled by more ε-constraint solves until all of them together can
+   hide at most ``coverage`` of the front's hypervolume (:mod:`qcar_gym.references.front_coverage`: a gap's bound
+   is the area of the rectangle its two neighbours leave open, in the MO report's normalised objectives).
 
 A problem with its own constraints (``g(X) <= 0``, e.g. the ride problem's rattle space and road holding) adds
 them to every constrained problem of the sweep, to the grid's feasibility mask, and to the anchors, which are then
@@ -41,10 +44,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from qcar_gym.references.dominance import nondominated_mask
+from qcar_gym.references.front_coverage import fill_gaps
 from qcar_gym.references.solver import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
 
 #: Version of the front method; part of every cache key (bump when the method changes).
-FRONT_VERSION = 2
+FRONT_VERSION = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +68,10 @@ class FrontOptions:
         At most this many refinement passes (each sub-problem re-solved from its nearest front points' designs).
     neighbours : int
         Front points whose designs start each refinement.
+    coverage : float
+        Largest share of the front's hypervolume that the gaps between neighbours may hide together (step 6).
+    max_points : int
+        Step 6 stops at this many points even when the gaps' bound is still above ``coverage``.
     """
 
     n_eps: int = 30
@@ -70,12 +79,33 @@ class FrontOptions:
     starts: int = 3
     refine: int = 3
     neighbours: int = 4
+    coverage: float = 1e-3
+    max_points: int = 400
 
     def __post_init__(self) -> None:
-        for name, low in (("n_eps", 2), ("grid", 2), ("starts", 1), ("refine", 0), ("neighbours", 1)):
+        for name, low in (("n_eps", 2), ("grid", 2), ("starts", 1), ("refine", 0), ("neighbours", 1),
+                          ("max_points", 2)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
                 raise ValueError(f"{name}={v!r}; allowed: an int >= {low}")
+        c = self.coverage
+        if isinstance(c, bool) or not isinstance(c, (int, float, np.floating)) or not 0 < c < 1:
+            raise ValueError(f"coverage={c!r}; allowed: a number in (0, 1)")
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontProgress:
+    """What :func:`epsilon_front` reports after each step: the stage (``"sweep"``: the ε sub-problems of both
+    sweeps, ``"refine"``: the refinement passes, at most ``total``; ``"gaps"``: the coverage solves, ``total`` an
+    estimate that the stage revises), steps done in it, and a line for people (``str()`` of the event)."""
+
+    stage: str
+    done: int
+    total: int
+    message: str
+
+    def __str__(self) -> str:
+        return self.message
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,12 +124,18 @@ class Front:
         Component-wise minimum and maximum of ``F`` (the anchors' values).
     nfev : int
         Evaluations the computation used.
+    gap_bound, hv_bound : float
+        The largest share of the front's hypervolume (normalised objectives, reference point ``(1.1, 1.1)``) that
+        a gap between two neighbours can hide, and the sum over the gaps (a bound on how much the true front's
+        hypervolume exceeds this one's); ``nan`` when unknown.
     """
 
     pair: tuple[str, str]
     F: np.ndarray
     X: np.ndarray
     nfev: int
+    gap_bound: float = float("nan")
+    hv_bound: float = float("nan")
 
     def __post_init__(self) -> None:
         for name in ("F", "X"):
@@ -116,42 +152,14 @@ class Front:
         return self.F.max(axis=0)
 
     def to_json(self) -> dict:
-        return {"pair": list(self.pair), "F": self.F.tolist(), "X": self.X.tolist(), "nfev": int(self.nfev)}
+        return {"pair": list(self.pair), "F": self.F.tolist(), "X": self.X.tolist(), "nfev": int(self.nfev),
+                "gap_bound": self.gap_bound, "hv_bound": self.hv_bound}
 
     @classmethod
     def from_json(cls, entry: dict) -> "Front":
         return cls(pair=tuple(entry["pair"]), F=np.array(entry["F"]), X=np.array(entry["X"]),
-                   nfev=int(entry["nfev"]))
-
-
-def nondominated_mask(F: np.ndarray) -> np.ndarray:
-    """Boolean mask of the rows of ``F`` ``(n, k)`` (minimised) that no other row dominates.
-
-    Of identical rows only the first is kept. Two objectives: ``O(n log n)`` (a sweep over the rows sorted by
-    ``(f1, f2)``: a row survives when its ``f2`` is below every ``f2`` before it); more: ``O(n^2 k)``.
-    """
-    F = np.asarray(F, dtype=float)
-    if F.ndim != 2:
-        raise ValueError(f"F has shape {F.shape}; allowed: (n, k)")
-    n = F.shape[0]
-    if F.shape[1] == 2 and n:
-        order = np.lexsort((F[:, 1], F[:, 0]))  # stable: of identical rows the first comes first
-        f2 = F[order, 1]
-        before = np.concatenate([[np.inf], np.minimum.accumulate(f2)[:-1]])
-        keep = np.zeros(n, dtype=bool)
-        keep[order] = f2 < before
-        return keep
-    keep = np.ones(n, dtype=bool)
-    for i in range(n):
-        le = np.all(F <= F[i], axis=1)
-        lt = np.any(F < F[i], axis=1)
-        if np.any(le & lt):
-            keep[i] = False
-            continue
-        same = np.flatnonzero(np.all(F == F[i], axis=1))
-        if same[0] != i:
-            keep[i] = False
-    return keep
+                   nfev=int(entry["nfev"]), gap_bound=float(entry.get("gap_bound", "nan")),
+                   hv_bound=float(entry.get("hv_bound", "nan")))
 
 
 def _solve_constrained(f_obj, f_cons, starts_u, scale_obj, scale_cons, nfev_box):
@@ -202,7 +210,8 @@ def _solve_constrained(f_obj, f_cons, starts_u, scale_obj, scale_cons, nfev_box)
 
 def epsilon_front(F: Callable[[np.ndarray], np.ndarray], bounds, *, pair: Sequence[str] = ("f1", "f2"),
                   constraints: Callable[[np.ndarray], np.ndarray] | None = None,
-                  options: FrontOptions = FrontOptions(), progress: Callable[[str], None] | None = None) -> Front:
+                  options: FrontOptions = FrontOptions(), progress: Callable[["FrontProgress"], None] | None = None
+                  ) -> Front:
     """Reference Pareto front of a batched bi-objective ``F(X) -> (n, 2)`` over ``bounds`` ``(d, 2)``.
 
     ``constraints``: optional ``g(X) -> (n, m)``, ``g <= 0`` feasible; every front point then satisfies them
@@ -279,7 +288,8 @@ def epsilon_front(F: Callable[[np.ndarray], np.ndarray], bounds, *, pair: Sequen
             points.append((u, fu(u)[0]))
             nfev[0] += 1
             if progress is not None:
-                progress(f"{pair[obj]} s.t. {pair[con]} <= {eps:.6g}: {i + 1}/{options.n_eps}")
+                progress(FrontProgress("sweep", len(problems), 2 * options.n_eps,
+                                       f"{pair[obj]} s.t. {pair[con]} <= {eps:.6g}: {i + 1}/{options.n_eps}"))
     # 4. refinement: each sub-problem again from the designs of its nearest front points (of either sweep), until
     # no point improves; a continuation along the front that a grid start or its own sweep's warm start missed
     for sweep in range(options.refine):
@@ -295,15 +305,26 @@ def epsilon_front(F: Callable[[np.ndarray], np.ndarray], bounds, *, pair: Sequen
                 points[k] = (u, v)
                 improved += 1
         if progress is not None:
-            progress(f"refinement pass {sweep + 1}: {improved} points improved")
+            progress(FrontProgress("refine", sweep + 1, options.refine,
+                                   f"refinement pass {sweep + 1}: {improved} points improved"))
         if not improved:
             break
+    keep = nondominated_mask(np.array([p[1] for p in points]))
+    points = [p for p, k in zip(points, keep) if k]
+
+    # 6. coverage: fill the gaps until none can hide more than `coverage` of the hypervolume
+    def value(u):
+        nfev[0] += 1
+        return fu(u)[0]
+
+    points, gap_bound, hv_bound = fill_gaps(points, solve, value, coverage=options.coverage,
+                                            max_points=options.max_points, pair=pair,
+                                            progress=None if progress is None else lambda done, total, msg:
+                                            progress(FrontProgress("gaps", done, total, msg)))
     U = np.array([p[0] for p in points])
     V = np.array([p[1] for p in points])
-    keep = nondominated_mask(V)
-    U, V = U[keep], V[keep]
-    order = np.lexsort((V[:, 1], V[:, 0]))
-    return Front(pair=(str(pair[0]), str(pair[1])), F=V[order], X=to_x(U[order]), nfev=nfev[0])
+    return Front(pair=(str(pair[0]), str(pair[1])), F=V, X=to_x(U), nfev=nfev[0], gap_bound=gap_bound,
+                 hv_bound=hv_bound)
 
 
-__all__ = ["FRONT_VERSION", "Front", "FrontOptions", "epsilon_front", "nondominated_mask"]
+__all__ = ["FRONT_VERSION", "Front", "FrontOptions", "FrontProgress", "epsilon_front", "nondominated_mask"]

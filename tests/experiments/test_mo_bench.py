@@ -102,7 +102,7 @@ def test_packaged_mo_config_parses():
 @pytest.mark.slow
 def test_qcar_front_command(tmp_path):
     out = tmp_path / "front.json"
-    assert main(["front", "--problem", "paper", "--pair", "HA,SD", "--n-eps", "4", "--out", str(out),
+    assert main(["front", "--problem", "paper", "--pair", "HA,SD", "--n-eps", "4", "--coverage", "0.05", "--out", str(out),
                  "--no-progress"]) == 0
     data = json.loads(out.read_text())
     F = np.array(data["F"])
