@@ -80,7 +80,7 @@ class FrontOptions:
     refine: int = 3
     neighbours: int = 4
     coverage: float = 1e-3
-    max_points: int = 400
+    max_points: int = 2000
 
     def __post_init__(self) -> None:
         for name, low in (("n_eps", 2), ("grid", 2), ("starts", 1), ("refine", 0), ("neighbours", 1),
