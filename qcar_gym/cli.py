@@ -66,6 +66,11 @@ def problem_from_args(args: argparse.Namespace):
     return make_problem(args.problem, **problem_keywords(args))
 
 
+def _shown_unit(unit: str) -> str:
+    """A unit as printed after a value: the SI dimensionless unit ``"1"`` reads as ``(dimensionless)``."""
+    return "(dimensionless)" if unit == "1" else unit
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     prob = problem_from_args(args)
     d = len(prob.design_names)
@@ -86,10 +91,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     for name, v, unit in zip(prob.design_names, x, prob.design_units):
         print(f"{name:>12} = {v:g} {unit}")
     for k, v in m.items():
-        print(f"{k:>12} = {v:.8g} {prob.units[k]}")
+        print(f"{k:>12} = {v:.8g} {_shown_unit(prob.units[k])}")
     for k, v in g.items():
         meaning = prob.descriptions.get(k, k)
-        print(f"{k:>12} = {v:+.6g} {prob.units[k]}  ({meaning} <= 0: {'ok' if v <= 0 else 'VIOLATED'})")
+        print(f"{k:>12} = {v:+.6g} {_shown_unit(prob.units[k])}  ({meaning} <= 0: {'ok' if v <= 0 else 'VIOLATED'})")
     if g:
         print(f"{'feasible':>12} = {'yes' if all(v <= 0 for v in g.values()) else 'no'}")
     for k, v in facts.items():

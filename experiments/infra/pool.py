@@ -114,7 +114,7 @@ def iter_local(pending: list, out_dir: pathlib.Path, jobs: int, fn: Callable, on
     or raised.
     ``feed()``, when given, is called whenever the queue has run dry (at the start, and after the consumer has
     seen each result) and returns more items (possibly none): work that depends on earlier results runs
-    on the same workers (the amortised track, :mod:`experiments.amortised`, feeds its stages this way). The
+    on the same workers (the amortised track, :mod:`experiments.tracks.amortised`, feeds its stages this way). The
     iteration ends when no item is running and neither the queue nor ``feed`` has any.
 
     Each worker has its own pipe and runs one run at a time, so a worker that dies (killed, out of memory,

@@ -1,6 +1,6 @@
 """The benchmark report: ``report.md`` with PNG figures, built only from a sweep's output folder.
 
-Everything is derived from the per-run files (:mod:`experiments.runner`) and the saved ``config.json``:
+Everything is derived from the per-run files (:mod:`experiments.tracks.single`) and the saved ``config.json``:
 
 * convergence: best-so-far gap ``(f_best(n) - f_ref) / |f_ref|`` against evaluations ``n``, median and
   interquartile band per method (log-log);

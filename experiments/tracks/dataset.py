@@ -116,8 +116,19 @@ def build_dataset(problem: str, out, *, objective: str | None = None, sampling: 
     on_row : callable, optional
         ``on_row(index, row)`` after each row is kept.
 
-    Returns the folder. Raises ``OutputLocked`` when another build holds the folder, :class:`DatasetIncomplete`
-    naming the conditions whose solve failed (the other rows are kept), ``KeyboardInterrupt`` (rows kept).
+    Returns
+    -------
+    pathlib.Path
+        The folder.
+
+    Raises
+    ------
+    OutputLocked
+        When another build holds the folder.
+    DatasetIncomplete
+        Naming the conditions whose solve failed (the other rows are kept).
+    KeyboardInterrupt
+        Ctrl-C (the rows are kept).
     """
     space = condition_space(problem)
     problem_kwargs = dict(problem_kwargs or {})

@@ -135,6 +135,8 @@ class SeatSuspensionContextVectorEnv(BatchedOneStepVectorEnv):
     problem, objective, condition_distribution, regret_info, penalty, info_metrics, **problem_kwargs
         As for the single env (:class:`~qcar_gym.envs.context_task.ContextTask`).
 
+    Notes
+    -----
     ``reset(options={"conditions": {...}})`` sets the condition of every reset sub-env (a scalar per name, as a
     ``SyncVectorEnv`` passes one options dict to all) or of each (an ``(N,)`` array per name).
     """

@@ -154,9 +154,11 @@ class SeatSuspensionControlVectorEnv(VectorEnv):
         that ends it, the last observation in ``infos["final_obs"]`` and the step's infos in
         ``infos["final_info"]``. ``DISABLED``: the caller resets ended sub-envs with
         ``reset(options={"reset_mask": mask})``; stepping one first raises ``ValueError``.
-    **env_kwargs
+    **kwargs
         As for the single env.
 
+    Notes
+    -----
     Infos are Gymnasium's dict of ``(N,)`` arrays with ``_key`` masks (keys as the single env's).
     """
 

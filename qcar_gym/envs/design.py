@@ -16,7 +16,8 @@ from qcar_gym.envs.vector_autoreset import BatchedOneStepVectorEnv, check_num_en
 
 
 def observation_space(task: DesignTask) -> spaces.Box:
-    """``Box(0, high, (k,), float32)`` of the task's problem (:meth:`Problem.observation_high`)."""
+    """``Box(0, high, (k,), float32)`` of the task's problem
+    (:meth:`~qcar_gym.problems.base.Problem.observation_high`)."""
     high = np.asarray(task.observation_high, dtype=np.float32)
     return spaces.Box(low=np.zeros_like(high), high=high, dtype=np.float32)
 

@@ -1,7 +1,7 @@
 """Autoreset and step bookkeeping shared by the batched one-step vector envs.
 
-Both :class:`~qcar_gym.envs.seat_suspension_vector.SeatSuspensionVectorEnv` and
-:class:`~qcar_gym.envs.seat_suspension_context_vector.SeatSuspensionContextVectorEnv` run episodes of ONE step,
+Both :class:`~qcar_gym.envs.design.SeatSuspensionVectorEnv` and
+:class:`~qcar_gym.envs.contextual.SeatSuspensionContextVectorEnv` run episodes of ONE step,
 evaluated for all sub-envs in one batched call, and reproduce :class:`gymnasium.vector.SyncVectorEnv`'s seeding,
 ``reset_mask`` and ``autoreset_mode`` semantics. That bookkeeping is written once here; a subclass supplies what
 differs: how a batch is evaluated (:meth:`BatchedOneStepVectorEnv._evaluate`), how sub-envs start an episode
