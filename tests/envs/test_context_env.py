@@ -170,13 +170,13 @@ def test_vector_env_evaluates_mixed_conditions_in_one_call(monkeypatch):
     vec = gym.make_vec(ID, num_envs=6, vectorization_mode="vector_entry_point", penalty=50.0)
     calls = []
     task = vec.unwrapped.task
-    original = task.base.evaluate
+    original = task.base._evaluate  # every evaluation of a Problem goes through its _evaluate hook
 
-    def counting(X, conditions=None):
+    def counting(X, conditions, names):
         calls.append(len(X))
-        return original(X, conditions=conditions)
+        return original(X, conditions, names)
 
-    monkeypatch.setattr(task.base, "evaluate", counting)
+    monkeypatch.setattr(task.base, "_evaluate", counting)
     vec.reset(seed=0)
     vec.step(np.zeros((6, 4), np.float32))
     assert calls == [6]
@@ -187,7 +187,7 @@ def test_bad_configuration_raises():
         gym.make(ID, m=80.0)
     with pytest.raises(ValueError, match="penalty must be"):
         gym.make(ID, penalty=-1.0)
-    with pytest.raises(ValueError, match="constrained problems only"):
+    with pytest.raises(ValueError, match="penalty applies to problems with constraints only"):
         gym.make(ID, problem="paper", penalty=1.0)
     with pytest.raises(ValueError, match="unknown objective"):
         gym.make(ID, objective="CF")
@@ -200,7 +200,7 @@ def test_bad_configuration_raises():
 def test_sb3_adapter_batches_and_learns_a_little():
     from stable_baselines3 import PPO
 
-    from qcar_gym.envs.sb3_context import ContextDesignVecEnv
+    from qcar_gym.envs.sb3 import ContextDesignVecEnv
 
     venv = ContextDesignVecEnv(num_envs=8, seed=0, condition_distribution=FEASIBLE)
     obs = venv.reset()

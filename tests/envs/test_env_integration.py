@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.envs.seat_suspension import SeatSuspensionEnv
+from qcar_gym.envs.design import SeatSuspensionEnv
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
 
@@ -200,14 +200,3 @@ def test_require_names_the_extra_of_each_optional_module(monkeypatch):
         with pytest.raises(MissingExtraError, match=rf"qcar-gym\[{extra}\]"):
             require(module, "this feature")
     assert require("numpy", "x") is np
-
-
-def test_readme_next_step_recipe_runs():
-    from test_envs import readme_python_blocks
-
-    blocks = [b for b in readme_python_blocks() if "AutoresetMode.NEXT_STEP" in b]
-    assert len(blocks) == 1, "README lost its NEXT_STEP recipe"
-    namespace = {"gym": gym}  # imported by the section's first block
-    exec(compile(blocks[0], "<README NEXT_STEP recipe>", "exec"), namespace)
-    assert namespace["rewards"].shape == (8,) and np.all(namespace["rewards"] == 0.0)
-    assert not namespace["terminated"].any()

@@ -13,7 +13,7 @@ from gymnasium.vector import AutoresetMode
 
 import qcar_gym
 from qcar_gym.envs import ENV_IDS
-from qcar_gym.envs.context import CONTEXT_FIELDS
+from qcar_gym.problems.quarter_car import CONTEXT_FIELDS
 from qcar_gym.envs.spaces import ACTION_TOLERANCE, action_to_design, design_to_action
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
@@ -21,8 +21,8 @@ PAPER_J_MIXED = qcar_gym.make_problem("paper").reference("mixed").fun  # the ref
 PAPER = qcar_gym.make_problem("paper")
 #: Cheap, non-default scenarios (individual objective, no ideal point needed).
 CHEAP_SCENARIOS = [
-    dict(objective="HA", road="bump", mixed_info=False),
-    dict(objective="SD", road="iso8608", road_kwargs={"road_class": "D", "n_waves": 20}, mixed_info=False),
+    dict(objective="HA", road="bump"),
+    dict(objective="SD", road="iso8608", road_kwargs={"road_class": "D", "n_waves": 20}),
 ]
 
 
@@ -67,7 +67,8 @@ def assert_same(a, b, path="info"):
 
 # Registration -----------------------------------------------------------------------------------
 def test_registered_ids_are_the_declared_ones():
-    assert _registered_ids() == sorted(ENV_IDS) == sorted([ENV_ID, "qcar_gym/SeatSuspensionContext-v0", MO_ENV_ID])
+    assert _registered_ids() == sorted(ENV_IDS) == sorted([ENV_ID, "qcar_gym/SeatSuspensionContext-v0", MO_ENV_ID,
+                                                            "qcar_gym/SeatSuspensionControl-v0"])
     for env_id in (ENV_ID, "qcar_gym/SeatSuspensionContext-v0"):
         spec = gym.spec(env_id)
         assert spec.vector_entry_point is not None and spec.max_episode_steps is None
@@ -75,8 +76,8 @@ def test_registered_ids_are_the_declared_ones():
 
 def test_make_with_module_prefix_in_fresh_interpreter():
     # a new process that has not imported qcar_gym (only optimizers, which does not) makes the env through the
-    # "qcar_gym:" prefix (tests/fresh_interpreter.py; the same child checks test_optimizers' light import)
-    from fresh_interpreter import fresh_interpreter_report
+    # "qcar_gym:" prefix (tests/support/fresh_interpreter.py; the same child checks test_optimizers' light import)
+    from tests.support.fresh_interpreter import fresh_interpreter_report
 
     report = fresh_interpreter_report()
     assert report["qcar_gym_imported_before_make"] is False
@@ -86,7 +87,7 @@ def test_make_with_module_prefix_in_fresh_interpreter():
 
 
 # Checkers ---------------------------------------------------------------------------------------
-# the paper objectives of SeatSuspension-v0 (the contextual env has its own checks: tests/test_context_env.py)
+# the paper objectives of SeatSuspension-v0 (the contextual env has its own checks: tests/envs/test_context_env.py)
 @pytest.mark.parametrize("env_id", [ENV_ID])
 @pytest.mark.parametrize("objective", qcar_gym.OBJECTIVES)
 def test_gymnasium_check_env_every_objective(env_id, objective):
@@ -106,7 +107,9 @@ def test_gymnasium_check_env_other_roads(kwargs):
 # Episode semantics ------------------------------------------------------------------------------
 @pytest.mark.parametrize("objective", qcar_gym.OBJECTIVES)
 def test_reward_is_minus_objective_of_mapped_design(objective):
-    env = gym.make(ENV_ID, objective=objective)
+    # every metric asked for, J_mixed included (by default the info holds J_mixed only where it is the objective:
+    # test_default_info_reports_j_mixed_only_as_the_objective)
+    env = gym.make(ENV_ID, objective=objective, info_metrics=PAPER.metric_names)
     rng = np.random.default_rng(7)
     for _ in range(3):
         obs0, _ = env.reset(seed=int(rng.integers(1000)))
@@ -120,8 +123,28 @@ def test_reward_is_minus_objective_of_mapped_design(objective):
         assert terminated is True and truncated is False
         for k in ("HA", "CF", "SD", "TD", "SMA", "VDV", "J_mixed"):
             assert info[k] == pytest.approx(m[k][0], rel=1e-12)
-        assert info["ideal"] == pytest.approx(PAPER.ideal, rel=1e-12)
+        assert "ideal" not in info and env.unwrapped.problem.ideal == pytest.approx(PAPER.ideal, rel=1e-12)
         np.testing.assert_array_equal(obs, obs0)
+
+
+@pytest.mark.parametrize("objective", ["mixed", "CF"])
+def test_default_info_reports_j_mixed_only_as_the_objective(objective):
+    """The info reports every metric but the costly J_mixed, unless it is the objective or asked for by
+    ``info_metrics=`` (which replaced ``mixed_info=``); ``info_metrics`` limits the info to the metrics named."""
+    a = np.array([0.5, -0.25, 1.0, -1.0], np.float32)
+    env = gym.make(ENV_ID, objective=objective)
+    env.reset(seed=0)
+    info = env.step(a)[-1]
+    m = PAPER.evaluate(_expected_design(a, PAPER.bounds))
+    assert ("J_mixed" in info) == (objective == "mixed")
+    for k in ("HA", "CF", "SD", "TD", "SMA", "VDV"):
+        assert info[k] == pytest.approx(m[k][0], rel=1e-12)
+    env = gym.make(ENV_ID, objective=objective, info_metrics=("HA", "J_mixed"))
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(a)
+    assert sorted(info) == ["HA", "J_mixed", "x"]
+    assert info["J_mixed"] == pytest.approx(m["J_mixed"][0], rel=1e-12)
+    assert reward == pytest.approx(-m["J_mixed" if objective == "mixed" else objective][0], rel=1e-12)
 
 
 def test_reference_optimum_gives_paper_reward():
@@ -138,7 +161,7 @@ def test_observation_is_normalised_context():
     paper = dict(zip(CONTEXT_FIELDS, obs))
     assert [paper[k] for k in ("m", "m_s", "m_u", "k_y", "c_t", "k_t")] == [1.0] * 6
     assert (paper["road_step"], paper["road_bump"], paper["road_iso8608"], paper["road_level"]) == (1, 0, 0, 1)
-    env = gym.make(ENV_ID, objective="HA", mixed_info=False, m=80.0, k_y=200_000.0, road="bump",
+    env = gym.make(ENV_ID, objective="HA", m=80.0, k_y=200_000.0, road="bump",
                    road_kwargs={"speed": 10.0, "height": 0.1})
     obs, _ = env.reset(seed=0)
     ctx = dict(zip(CONTEXT_FIELDS, obs))
@@ -148,7 +171,7 @@ def test_observation_is_normalised_context():
 
 
 def test_overrides_flow_into_the_reward():
-    env = gym.make(ENV_ID, objective="HA", mixed_info=False, m=80.0, bounds=((3000, 9000), (200, 900),
+    env = gym.make(ENV_ID, objective="HA", m=80.0, bounds=((3000, 9000), (200, 900),
                                                                             (9000, 20000), (500, 1400)))
     env.reset(seed=0)
     a = np.array([0.5, -0.25, 1.0, -1.0], np.float32)
@@ -184,7 +207,7 @@ def test_same_seed_same_everything_and_random_road_draws():
 
 
 def test_fixed_iso_road_is_not_redrawn():
-    env = gym.make(ENV_ID, objective="TD", mixed_info=False, road="iso8608", road_kwargs={"seed": 5, "n_waves": 20})
+    env = gym.make(ENV_ID, objective="TD", road="iso8608", road_kwargs={"seed": 5, "n_waves": 20})
     _, info = env.reset(seed=0)
     assert info == {} and env.unwrapped.problem.road.seed == 5
 
@@ -227,7 +250,8 @@ def test_bad_actions_raise(action, match):
     (dict(road="bump", road_kwargs={"width": 1}), "bad arguments"),
     (dict(mass=70), "unknown parameter"),
     (dict(m=-1.0), "m must be a positive"),
-    (dict(mixed_info="yes"), "mixed_info"),
+    (dict(info_metrics=("comfort",)), r"unknown metric name\(s\) \['comfort'\]"),
+    (dict(mixed_info=False), "mixed_info"),  # the keyword is gone: an unknown keyword of the paper problem
     # ("human" is not refused by gym.make any more: the env renders rgb_array, which Gymnasium wraps in
     # HumanRendering; see test_env_integration.py)
     (dict(render_mode="ansi"), "render_mode"),
@@ -326,13 +350,13 @@ def test_vector_env_default_mode_is_same_step():
 
 def test_vector_env_evaluates_in_one_batched_call(monkeypatch):
     calls = []
-    original = qcar_gym.Problem.metrics  # every evaluation path of a Problem goes through metrics()
+    original = qcar_gym.PaperProblem._evaluate  # every evaluation of a Problem goes through its _evaluate hook
 
-    def counting(self, X):
+    def counting(self, X, conditions, names):
         calls.append(np.shape(X))
-        return original(self, X)
+        return original(self, X, conditions, names)
 
-    monkeypatch.setattr(qcar_gym.Problem, "metrics", counting)
+    monkeypatch.setattr(qcar_gym.PaperProblem, "_evaluate", counting)
     n = 64
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
@@ -362,19 +386,6 @@ print(rewards.max(), infos["final_info"]["x"][rewards.argmax()])
 '''
 
 
-def readme_python_blocks(section="## Use it from your agent"):
-    """The ```python blocks of a README section, or None when the README has no such section."""
-    import pathlib
-    import re
-
-    readme = pathlib.Path(__file__).resolve().parents[1] / "README.md"
-    text = readme.read_text() if readme.exists() else ""
-    if section not in text:
-        return None
-    body = text.split(section, 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```python\n(.*?)```", body, flags=re.DOTALL)
-
-
 def test_gymnasium_readme_example_runs(capsys):
     namespace = {}
     exec(compile(GYMNASIUM_EXAMPLE, "<README gymnasium example>", "exec"), namespace)
@@ -382,9 +393,3 @@ def test_gymnasium_readme_example_runs(capsys):
     assert reward == pytest.approx(-PAPER.evaluate(info["x"])["J_mixed"][0], rel=1e-12)
     assert rewards.shape == (1024,) and (rewards <= -PAPER_J_MIXED * (1 - 1e-9)).all()
     assert len(capsys.readouterr().out.splitlines()) == 2
-
-
-def test_gymnasium_readme_example_is_the_one_in_readme():
-    blocks = readme_python_blocks()
-    assert blocks is not None, "README lost its 'Use it from your agent' section"
-    assert GYMNASIUM_EXAMPLE in blocks

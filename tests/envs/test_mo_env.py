@@ -49,7 +49,20 @@ def test_mo_gymnasium_make_and_linear_scalarisation():
     assert info["vector_reward"][0] == pytest.approx(-info["HA"])
 
 
-@pytest.mark.parametrize("objectives", [(), ("HA", "HA"), ("J_mixed",), ("speed",)])
+# "mixed" is an objective's name, not a metric's (J_mixed, a metric of the paper problem, is accepted since the
+# env takes any metric names of its problem: test_any_metric_of_the_problem_is_an_objective)
+@pytest.mark.parametrize("objectives", [(), ("HA", "HA"), ("mixed",), ("speed",)])
 def test_bad_objectives(objectives):
-    with pytest.raises(ValueError, match="objectives"):
+    with pytest.raises(ValueError, match=r"objectives|unknown metric name\(s\)"):
         gym.make(ENV_ID, objectives=objectives)
+
+
+def test_any_metric_of_the_problem_is_an_objective():
+    env = gym.make(ENV_ID, objectives=("HA", "J_mixed"), disable_env_checker=True)
+    env.reset(seed=0)
+    a = np.zeros(4, dtype=np.float32)
+    _, r, *_ = env.step(a)
+    prob = qcar_gym.make_problem("paper")
+    lo, hi = prob.bounds.T
+    m = prob.evaluate(lo + (a.astype(np.float64) + 1) / 2 * (hi - lo))
+    np.testing.assert_allclose(r, -np.array([m["HA"][0], m["J_mixed"][0]]), rtol=1e-12)

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import qcar_gym
 from qcar_gym.envs.spaces import action_to_design
-from sampling import face_or_inside
+from tests.support.sampling import face_or_inside
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
 
@@ -50,7 +50,7 @@ def test_default_penalty_makes_the_constrained_optimum_the_best_reward(prob):
     each: box optima sit on faces) scores a better penalised value than the best feasible design."""
     best = prob.reference("AW_seat")
     P = prob.default_penalty("AW_seat")
-    # 10 000 designs (as tests/test_penalty.py's denser sample): 4 infeasible ones beat f* without the penalty, the
+    # 10 000 designs (as tests/problems/test_penalty.py's denser sample): 4 infeasible ones beat f* without the penalty, the
     # best penalised infeasible one is 1.13 f* with it
     X = face_or_inside(prob.bounds, 10_000, np.random.default_rng(4))
     f, v = prob.objective("AW_seat")(X), prob.violation(X)  # each evaluated once, used by both checks
@@ -73,15 +73,15 @@ def test_ride_scenario_and_explicit_penalty_flow_through(prob):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(problem="ride", objective="mixed"), "unknown objective 'mixed' for the ride problem"),
-    (dict(problem="ride", road="bump"), r"\['road'\] apply to the paper problem only"),
+    (dict(problem="ride", objective="mixed"), "unknown objective 'mixed' for problem 'ride'"),
+    (dict(problem="ride", road="bump"), r"unknown keyword\(s\) \['road'\] for the ride problem"),
     (dict(problem="ride", mixed_info=False), "mixed_info"),
     (dict(problem="ride", penalty=-1.0), "penalty must be a finite number >= 0"),
     (dict(problem="ride", penalty=float("nan")), "penalty must be"),
     (dict(problem="ride", road_class="Q"), "road_class must be one of"),
     (dict(problem="ride", speed=0), "speed must be"),
-    (dict(penalty=10.0), "penalty applies to problem='ride' only"),
-    (dict(problem="rally"), "problem must be 'paper' or 'ride'"),
+    (dict(penalty=10.0), "penalty applies to problems with constraints only"),
+    (dict(problem="rally"), "unknown problem 'rally'"),
 ])
 def test_bad_ride_env_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -102,15 +102,16 @@ def test_robust_paper_base_has_no_penalty():
     p = qcar_gym.make_problem("robust", base="paper", objective="HA", distribution=CHEAP)
     assert env.unwrapped.task.penalty == 0.0
     assert reward == pytest.approx(-p.evaluate(info["x"])["HA_mean"][0], rel=1e-12)
-    assert info["violation"] == 0.0 and info["feasible"] is True
+    assert "violation" not in info and "feasible" not in info  # a box-bounded problem reports no violation
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(mixed_info=True), "mixed_info applies to the paper problem only"),
+    (dict(mixed_info=True), r"unknown keyword\(s\) \['mixed_info'\] for the ride problem"),
+    (dict(info_metrics=("J_mixed",)), r"unknown metric name\(s\) \['J_mixed'\] for problem 'robust'"),
     (dict(road="bump"), r"unknown keyword\(s\) \['road'\] for the ride problem"),
     (dict(m=80.0), "m is not a keyword of the robust problem"),
     (dict(statistic="median"), "statistic must be one of"),
-    (dict(objective="CF"), "unknown objective 'CF' for the robust problem"),
+    (dict(objective="CF"), "unknown objective 'CF' for problem 'robust'"),
     (dict(penalty=-1.0), "penalty must be a finite number >= 0"),
     (dict(base="paper", penalty=1.0), "penalty applies to problems with constraints only"),
     (dict(distribution="triangular"), "mass distribution kind must be"),

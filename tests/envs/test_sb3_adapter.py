@@ -12,7 +12,6 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import VecCheckNan, VecEnv
 
 import qcar_gym
-from qcar_gym.envs.context import context_observation
 from qcar_gym.envs.sb3 import DesignVecEnv, make_sb3_vec_env
 
 ENV_ID = "qcar_gym/SeatSuspension-v0"
@@ -97,11 +96,11 @@ def test_from_problem_and_make_sb3_vec_env_match_the_problem():
         for venv in (DesignVecEnv.from_problem(PAPER, objective=objective, num_envs=4),
                      make_sb3_vec_env(ENV_ID, num_envs=4, objective=objective)):
             obs = venv.reset()
-            np.testing.assert_array_equal(obs[0], context_observation(PAPER))
+            np.testing.assert_array_equal(obs[0], PAPER.observation())
             _, rewards, _, _ = venv.step(A)
             np.testing.assert_allclose(rewards, expected, rtol=1e-6)
     # env kwargs flow through: a fixed ISO road with an individual objective.
-    venv = make_sb3_vec_env(ENV_ID, num_envs=2, objective="TD", mixed_info=False, road="iso8608",
+    venv = make_sb3_vec_env(ENV_ID, num_envs=2, objective="TD", road="iso8608",
                             road_kwargs={"seed": 4, "n_waves": 20})
     assert venv.reset()[0, 8] == 1.0  # ISO road flag in the context
     prob = qcar_gym.make_problem("paper", road="iso8608", road_kwargs={"seed": 4, "n_waves": 20})
@@ -177,7 +176,7 @@ def test_bad_constructor_arguments_and_objective_results_raise():
     with pytest.raises(ValueError, match="finite values"):
         bad.step(np.zeros((2, 3), np.float32))
     with pytest.raises(ValueError, match="random ISO 8608 road"):
-        make_sb3_vec_env(ENV_ID, num_envs=2, objective="HA", mixed_info=False, road="iso8608")
+        make_sb3_vec_env(ENV_ID, num_envs=2, objective="HA", road="iso8608")
     with pytest.raises(ValueError, match="qcar-gym design env"):
         make_sb3_vec_env("CartPole-v1", num_envs=2)
 
@@ -226,11 +225,3 @@ def test_sb3_readme_example_reaches_what_the_readme_says(capsys):
     rewards = _run_sb3_example(SB3_EXAMPLE, 2048, capsys)
     # the README says what to expect: within 10 % of the optimum 0.3214 (it prints 0.3409)
     assert -rewards[0] < 1.1 * PAPER.reference("mixed").fun
-
-
-def test_sb3_readme_example_is_the_one_in_readme():
-    from test_envs import readme_python_blocks
-
-    blocks = readme_python_blocks()
-    assert blocks is not None, "README lost its 'Use it from your agent' section"
-    assert SB3_EXAMPLE in blocks

@@ -1,6 +1,6 @@
-"""Every long job under injected faults, the same on every track (single-objective sweep, MO track, amortised
-track, dataset build): the folder lock, damaged files, a dead worker, SIGTERM / Ctrl-C and kill -9, failed writes;
-and the single sweep's own I/O errors and Dask paths.
+"""Every long job under injected faults, the same on every track (single-objective sweep, MO track, RL control
+track, amortised track, dataset build): the folder lock, damaged files, a dead worker, SIGTERM / Ctrl-C and kill
+-9, failed writes; and the single sweep's own I/O errors and Dask paths.
 
 Tests that need a real process tree run ``python -m qcar_gym.cli`` in a subprocess with a timeout; the others call
 :func:`qcar_gym.cli.main` or the tracks in-process on tiny jobs.
@@ -57,7 +57,21 @@ penalty = 100.0
 road_class = ["A", "B"]
 speed = [10.0, 20.0]
 """
-TRACKS = ("single", "mo", "amortised", "dataset")
+CONTROL = """[experiment]
+track = "control"
+steps = {budget}
+seeds = {seeds}
+out = "{out}"
+eval_episodes = 4
+checkpoints = 1
+[[tasks]]
+actuator = "suspension"
+T = 50
+[[agents]]
+name = "lqr"
+algorithm = "tests.support.control_agents:LQRAgent"
+"""
+TRACKS = ("single", "mo", "control", "amortised", "dataset")
 
 
 def track_args(track: str, out: pathlib.Path, *, budget: int = 20, seeds: int = 2, jobs: int = 1) -> list[str]:
@@ -70,7 +84,8 @@ def track_args(track: str, out: pathlib.Path, *, budget: int = 20, seeds: int = 
         return ["dataset", "--problem", "paper", "--objective", "HA", "--n", str(seeds), "--seed", str(budget),
                 "--out", str(out), *common]
     path = out.parent / f"{out.name}-{track}.toml"
-    path.write_text((MO if track == "mo" else AMORTISED).format(out=out.as_posix(), budget=budget, seeds=seeds))
+    template = {"mo": MO, "control": CONTROL}.get(track, AMORTISED)
+    path.write_text(template.format(out=out.as_posix(), budget=budget, seeds=seeds))
     return ["bench", "--config", str(path), "--no-figures", *common]
 
 
@@ -160,7 +175,7 @@ def test_a_damaged_file_is_named_and_its_item_done_again(track, tmp_path, capsys
         assert [r["index"] for r in rows] == [0, 1] and all(r["row"]["fingerprint"] for r in rows)
     else:
         assert {p: _content(p) for p in records(track, out)} == before  # the same item again: the same record
-        if track in ("single", "mo"):
+        if track in ("single", "mo", "control"):
             assert damaged.stat().st_size > 100
 
 
@@ -435,7 +450,7 @@ def _wait_for(cond, timeout: float) -> bool:
 
 def _start(track: str, out: pathlib.Path, jobs: int = 2) -> subprocess.Popen:
     """A long job of ``track`` in its own process group (a test's SIGINT reaches it and its workers only)."""
-    budget = {"single": 500_000, "mo": 500_000, "amortised": 2_000_000, "dataset": 3}[track]
+    budget = {"single": 500_000, "mo": 500_000, "control": 5_000_000, "amortised": 2_000_000, "dataset": 3}[track]
     args = track_args(track, out, budget=budget, seeds=6, jobs=jobs)
     return subprocess.Popen([sys.executable, "-m", "qcar_gym.cli", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -465,7 +480,7 @@ def test_a_signal_stops_the_job_keeps_what_finished_and_ends_the_workers(track, 
     assert time.monotonic() - t0 < 30  # queued work dropped at once, running work ended
     assert ("SIGTERM" in err) == (how == "SIGTERM") and "rerun the same command" in err
     assert "Traceback" not in err
-    if track in ("single", "mo"):
+    if track in ("single", "mo", "control"):
         assert (out / "summary.csv").is_file()  # rebuilt: lists the runs finished so far
     assert not (out / LOCK_FILE).exists()
     assert _wait_for(lambda: not any(_running(p) for p in workers), 15)

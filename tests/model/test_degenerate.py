@@ -52,15 +52,20 @@ def test_bounds_follow_from_the_eigenvalues():
 def test_a_non_finite_metric_names_the_design_and_the_metric(monkeypatch):
     prob = qcar_gym.make_problem("paper")
     real = problem_module.step_metrics
+    broken_metric = ["VDV"]
 
-    def broken(params, X, h=None, m_rows=None):
-        m = real(params, X, h, m_rows)
-        m["VDV"][1] = np.nan
+    def broken(params, X, h=None, m_rows=None, **kw):
+        m = real(params, X, h, m_rows, **kw)
+        if broken_metric[0] in m:
+            m[broken_metric[0]][1] = np.nan
         return m
 
     monkeypatch.setattr(problem_module, "step_metrics", broken)
     X = np.array([prob.classic["lower"], prob.classic["upper"]])
     with pytest.raises(ValueError, match=r"metric VDV of design 1 .*'k_c': 20000.0.* is not finite"):
         prob.evaluate(X)
-    with pytest.raises(ValueError, match="VDV"):
-        prob.objective("HA")(X)  # any objective: the metrics are checked once for all
+    # any objective: every metric of the evaluation is checked once for all (VDV is now computed only when asked
+    # for, so the metric broken here is one the HA objective's evaluation computes beside HA)
+    broken_metric[0] = "SD"
+    with pytest.raises(ValueError, match="metric SD of design 1"):
+        prob.objective("HA")(X)

@@ -12,7 +12,7 @@ import pytest
 
 import optimizers
 from optimizers.feasibility import deb_order, deb_scalar, total_violation
-from rl_fast import rl_fast
+from tests.support.rl_fast import rl_fast
 
 NAMES = optimizers.available()
 BOX = np.array([[-3.0, 3.0], [-3.0, 3.0]])
@@ -34,7 +34,7 @@ def g_never(X):
 
 
 def run(name, budget, seed, constraints=g, fast=True, **opts):
-    """``rl`` gets the cheap one-step prime rollouts of tests/rl_fast.py unless ``fast=False``."""
+    """``rl`` gets the cheap one-step prime rollouts of tests/support/rl_fast.py unless ``fast=False``."""
     fast_opts = rl_fast(budget) if name == "rl" and fast else {}
     return optimizers.minimize(name, f, BOX, budget=budget, seed=seed, constraints=constraints,
                                **{**fast_opts, **opts})
@@ -68,7 +68,7 @@ def test_ga_with_deb_rule_beats_random_search_on_the_constrained_problem():
     assert max(r.fun for r in ga) - F_STAR < 0.6
 
 
-# rl with 37 envs of one step (10 updates of 10 full-batch gradient steps, tests/rl_fast.py; ~0.5 CPU-s): seeds
+# rl with 37 envs of one step (10 updates of 10 full-batch gradient steps, tests/support/rl_fast.py; ~0.5 CPU-s): seeds
 # 0-4 end with 70-79 % feasible in the last 100 evaluations against 25-33 % in the first 100, 0.16-0.79 above f*
 # (the defaults, 24 updates of 40 steps, 4 CPU-s: 76-87 % against 36-47 %, 0.09-1.25 above f*); the defaults
 # run with -m slow (rl-defaults), covered in the default suite by the same method, budget and checks (rl)
@@ -229,7 +229,7 @@ def test_deb_order_and_scalar_agree_with_pairwise_tournament_rule():
 # ipop at 700: the first run stops after 564 evaluations (pycma's tolfun), the restart (population 12) spends the
 # rest. bipop runs with -m slow at 2 000, where it starts its small runs: below about 1 500 it makes exactly ipop's
 # runs here (its first restart is a large one), so the default suite's ipop case covers that path, and bipop's
-# own rules are tests/test_optimizers.py::test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget[bipop]
+# own rules are tests/optimizers/test_optimizers.py::test_cmaes_restart_populations_follow_pycmas_rules_and_the_budget[bipop]
 @pytest.mark.parametrize("strategy, budget", [("ipop", 700), pytest.param("bipop", 2000, marks=pytest.mark.slow)])
 def test_cmaes_constraints_with_restarts_spend_the_budget_and_stay_on_the_optimum(strategy, budget, tmp_path,
                                                                                   monkeypatch):

@@ -148,8 +148,8 @@ def test_generation_sizes_and_elitism_keeps_the_best():
 
 
 # goldberg and matlab run with -m slow: the default suite runs the same GA loop on the same objective with the
-# paper preset, and those two presets elsewhere: tests/test_peers.py::test_ga_presets_one_over_l_and_matlab (a
-# matlab run: elitism, improvement) and tests/test_constraints.py::test_ga_with_deb_rule_beats_random_search_on_the_
+# paper preset, and those two presets elsewhere: tests/optimizers/test_peers.py::test_ga_presets_one_over_l_and_matlab (a
+# matlab run: elitism, improvement) and tests/optimizers/test_constraints.py::test_ga_with_deb_rule_beats_random_search_on_the_
 # constrained_problem (goldberg against random search)
 @pytest.mark.parametrize("preset", ["paper", pytest.param("goldberg", marks=pytest.mark.slow),
                                     pytest.param("matlab", marks=pytest.mark.slow)])

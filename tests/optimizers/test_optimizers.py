@@ -7,14 +7,14 @@ import pytest
 
 import optimizers
 from optimizers.budget import BudgetedObjective, BudgetExhausted, OutsideBoxError
-from rl_fast import rl_fast
+from tests.support.rl_fast import rl_fast
 
 NAMES = optimizers.available()
 
 
 def fast(name, budget):
     """Small, fast settings per method for the generic property tests (the defaults are tested below): ``rl``
-    trains whole one-step rollouts of a prime number of envs (tests/rl_fast.py), every other method its defaults."""
+    trains whole one-step rollouts of a prime number of envs (tests/support/rl_fast.py), every other method its defaults."""
     return rl_fast(budget) if name == "rl" else {}
 
 
@@ -299,7 +299,7 @@ def _check_rl_learns_on_the_paper_objective(paper, **opts):
 
 
 def test_rl_learns_on_the_paper_objective(paper):
-    # 23 envs, one step each (13 updates of 10 full-batch gradient steps, tests/rl_fast.py) learn about as well as
+    # 23 envs, one step each (13 updates of 10 full-batch gradient steps, tests/support/rl_fast.py) learn about as well as
     # the defaults' 18 updates of 40 minibatch steps at a quarter of the cost: seeds 0-3 end at 0.16-0.17 of random
     # search's median (defaults: the same) with the last batch's median at 0.016-0.096 of the first's (seed 0:
     # 0.033; defaults 0.009-0.027)
@@ -438,7 +438,7 @@ def test_rl_without_torch_or_sb3_names_the_extra(monkeypatch):
 
 
 def test_import_optimizers_loads_neither_cma_nor_torch_nor_sb3():
-    from fresh_interpreter import fresh_interpreter_report  # a new process's first import (shared with test_envs)
+    from tests.support.fresh_interpreter import fresh_interpreter_report  # a new process's first import (shared with test_envs)
 
     assert fresh_interpreter_report()["heavy"] == []
 

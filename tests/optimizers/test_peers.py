@@ -274,7 +274,8 @@ def test_configs_accept_peer_methods_and_label_them_for_files(monkeypatch):
     base = {"problems": [{"objective": "SD"}], "optimizers": [{"name": "tpe", "method": "optuna:TPE"}]}
     assert config_from_dict(base).optimizers[0].method == "optuna:TPE"
     bad = {"problems": [{"objective": "SD"}], "optimizers": [{"name": "x", "method": "nevergrad:Nope"}]}
-    with pytest.raises(ValueError, match=r"optimizers\[0\]\.method 'nevergrad:Nope': nevergrad has no optimizer"):
+    with pytest.raises(ValueError, match=r"optimizers\[0\] \(optimiser 'x', method 'nevergrad:Nope'\): nevergrad has "
+                                         r"no optimizer"):
         config_from_dict(bad)
     added = with_overrides(config_from_dict(base), optimizers=["tpe", "nevergrad:TwoPointsDE"]).optimizers
     assert [(o.name, o.method) for o in added] == [("tpe", "optuna:TPE"),

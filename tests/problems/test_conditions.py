@@ -7,7 +7,7 @@ import pytest
 
 import qcar_gym
 from qcar_gym.problems.conditions import ConditionSpace
-from tolerances import STORED_G_ATOL, STORED_RTOL
+from tests.support.tolerances import STORED_G_ATOL, STORED_RTOL
 
 
 def _designs(prob, n, seed):
@@ -28,7 +28,7 @@ def test_condition_spaces_declare_the_issue_ranges():
     assert qcar_gym.make_problem("paper").conditions == {"m": 65.0}
     assert qcar_gym.make_problem("ride", road_class="B", speed=12.0, m=70.0).conditions == {
         "m": 70.0, "speed": 12.0, "road_class": "B"}
-    with pytest.raises(ValueError, match="declares no conditions"):
+    with pytest.raises(ValueError, match="unknown problem 'nope'"):
         qcar_gym.condition_space("nope")
 
 
@@ -156,7 +156,7 @@ def test_reference_for_is_the_best_feasible_design_at_that_condition(n):
 
 
 def test_reference_for_an_infeasible_condition_says_so():
-    with pytest.raises(ValueError, match="no feasible design of problem 'ride' at condition"):
+    with pytest.raises(qcar_gym.NoFeasibleDesign, match="no feasible design of problem 'ride' at "):
         qcar_gym.reference_for("ride", {"road_class": "E", "speed": 30.0})
     with pytest.raises(ValueError, match="outside its range"):
         qcar_gym.reference_for("paper", {"m": 120.0})
@@ -202,10 +202,10 @@ def test_per_row_conditions_reach_the_ill_conditioned_fallback(name, monkeypatch
 def test_ride_reference_at_a_shipped_condition_is_the_datasets_row(monkeypatch):
     """AW_seat at a condition of the shipped grid is read, not solved: the same design and value as the dataset's
     row (reference_for); a row without a feasible design raises as the solver does; SD_rms is not in the dataset."""
-    import qcar_gym.problems.paper.problem as problem_module
+    from qcar_gym.problems import store
     from qcar_gym.problems.datasets import shipped_dataset
 
-    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(store, "_SOLVED", {})
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference",
                         lambda self, name, **kw: pytest.fail(f"{name} solved at a shipped condition"))
     d = shipped_dataset("ride")
@@ -216,7 +216,7 @@ def test_ride_reference_at_a_shipped_condition_is_the_datasets_row(monkeypatch):
     np.testing.assert_array_equal(ref.x, [d.columns[k][i] for k in ("k_c", "c_c", "k_s", "c_s")])
     assert ref.fun == d.columns["objective"][i]
     assert ref is qcar_gym.reference_for("ride", {"m": 80.0, "speed": 30.0, "road_class": "B"})
-    with pytest.raises(ValueError, match="no feasible design"):
+    with pytest.raises(qcar_gym.NoFeasibleDesign, match="no feasible design"):
         qcar_gym.make_problem("ride", m=80.0, speed=30.0, road_class="E").reference("AW_seat")
     with pytest.raises(pytest.fail.Exception, match="SD_rms solved"):
         qcar_gym.make_problem("ride", m=80.0, speed=30.0, road_class="B").reference("SD_rms")

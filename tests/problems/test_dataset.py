@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 import qcar_gym
-from qcar_gym.problems.datasets import Sampling, build_dataset, read_dataset, shipped_dataset
-from tolerances import STORED_G_ATOL
-from sampling import face_or_inside
+from qcar_gym.problems.datasets import Sampling, read_dataset, shipped_dataset
+
+from experiments.tracks.dataset import build_dataset
+from tests.support.tolerances import STORED_G_ATOL
+from tests.support.sampling import face_or_inside
 
 DESIGN = ("k_c", "c_c", "k_s", "c_s")
 
@@ -83,7 +85,7 @@ def test_grid_sampling_has_every_road_class():
 
 
 def test_cli_and_config(tmp_path, capsys):
-    from experiments.config import dataset_config_from_dict, load_dataset_config
+    from experiments.config.dataset import dataset_config_from_dict, load_dataset_config
     from qcar_gym.cli import main
 
     cfg = tmp_path / "d.toml"
@@ -104,7 +106,7 @@ def test_cli_and_config(tmp_path, capsys):
         dataset_config_from_dict({"dataset": {"size": 3}})
     with pytest.raises(ValueError, match="sampling method"):
         dataset_config_from_dict({"dataset": {"sampling": "sobol"}})
-    with pytest.raises(ValueError, match="declares no conditions"):
+    with pytest.raises(ValueError, match="unknown problem 'nope'"):
         dataset_config_from_dict({"dataset": {"problem": "nope"}})
     assert main(["dataset", "--problem", "ride", "--n", "0", "--out", str(tmp_path / "z"), "--no-progress"]) == 64
 

@@ -14,7 +14,7 @@ import qcar_gym
 from qcar_gym.problems import penalty
 from qcar_gym.problems.datasets import dataset_penalty, read_dataset
 from qcar_gym.problems.robust.problem import MassDistribution
-from sampling import face_or_inside
+from tests.support.sampling import face_or_inside
 
 CHEAP = MassDistribution(nodes=2, worst_points=2)  # 4 masses per design (as in test_robust_env)
 
@@ -55,7 +55,7 @@ def test_bound_is_exact_on_its_grid(label):
 def test_default_weight_is_exact_on_a_denser_sample(label, n):
     """Off the rule's grid: a seeded sample with each coordinate on a face or inside (1/3 each: box optima sit on
     faces) has no design whose penalised value beats the constrained optimum (the default ride scenario: the same
-    check in tests/test_ride_env.py)."""
+    check in tests/envs/test_ride_env.py)."""
     prob, key = _problems()[label]
     f_star = prob.reference(key).fun
     X = face_or_inside(prob.bounds, n, np.random.default_rng(11))
@@ -71,7 +71,7 @@ def test_pooled_rule_over_conditions():
              {"m": 80.0, "speed": 30.0, "road_class": "E"}]
     probs = [base.with_conditions(**c) for c in conds]
     optima = [probs[0].reference("AW_seat").fun, probs[1].reference("AW_seat").fun, None]
-    with pytest.raises(ValueError, match="no feasible design"):
+    with pytest.raises(qcar_gym.NoFeasibleDesign, match="no feasible design"):
         probs[2].reference("AW_seat")
     terms = [penalty.penalty_terms(p, "AW_seat", b) for p, b in zip(probs, optima)]
     assert terms[2].r == 0.0 and terms[2].v_max > 0

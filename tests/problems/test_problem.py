@@ -5,7 +5,7 @@ import pytest
 
 import qcar_gym
 from qcar_gym.metrics.definitions import MIXED_TERMS
-from sampling import face_or_inside
+from tests.support.sampling import face_or_inside
 
 
 @pytest.fixture(scope="module")
@@ -14,7 +14,7 @@ def prob():
 
 
 def test_contract(prob):
-    assert prob.names == ("k_c", "c_c", "k_s", "c_s")
+    assert prob.design_names == ("k_c", "c_c", "k_s", "c_s")
     np.testing.assert_allclose(prob.bounds, [[2500, 20000], [131.59, 1649.3], [8000, 24000], [490, 1470]])
     np.testing.assert_allclose(prob.classic["lower"], [2500, 131.59, 16000, 980])
     np.testing.assert_allclose(prob.classic["upper"], [20000, 1649.3, 16000, 980])
@@ -38,7 +38,7 @@ def test_mixed_objective_is_the_global_criterion(prob):
 @pytest.fixture(scope="module")
 def rederived(prob):
     """The reference solver run now (no cache) on the ideal point's smooth terms, in one call: one shared grid and
-    one batched polish (solving together equals solving alone: tests/test_reference.py)."""
+    one batched polish (solving together equals solving alone: tests/references/test_reference.py)."""
     return prob.solve_references(["HA", "SD", "TD"])
 
 
@@ -49,7 +49,7 @@ def rederived_others(prob):
 
 
 # ~1.3 CPU-s for the three smooth terms: slow too. By default the cached ideal point is checked against a dense sample
-# (below) and the solver on the paper problem by tests/test_reference.py::test_minimum_just_off_a_face_not_missed.
+# (below) and the solver on the paper problem by tests/references/test_reference.py::test_minimum_just_off_a_face_not_missed.
 @pytest.mark.slow
 @pytest.mark.parametrize("key", MIXED_TERMS)
 def test_ideal_point_rederived_matches_cache(prob, rederived, key):
@@ -102,7 +102,7 @@ def test_normalised_objective_independent_of_h_slow(prob):
     np.testing.assert_allclose(big.evaluate(X)["J_mixed"], prob.evaluate(X)["J_mixed"], rtol=1e-6)
 
 
-@pytest.mark.slow  # ~1 CPU-s; tests/test_model.py::test_scaling_with_step_height checks the metrics' scaling
+@pytest.mark.slow  # ~1 CPU-s; tests/model/test_model.py::test_scaling_with_step_height checks the metrics' scaling
 def test_ideal_point_of_another_step_height_scales_as_its_metrics(prob):
     """The ideal point of h = 0.2 found by the reference solver scales as the metrics do (HA, SD ~ h^2)."""
     big = qcar_gym.make_problem("paper", h=0.2)

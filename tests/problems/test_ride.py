@@ -14,7 +14,7 @@ from qcar_gym.references.solver import FEASIBILITY_MARGIN
 from qcar_gym.model.roads import ISO8608_GD0
 from qcar_gym.model.simulate import simulate
 from qcar_gym.metrics.stationary import lyapunov_metrics, road_velocity_density, stationary_metrics
-from sampling import face_or_inside
+from tests.support.sampling import face_or_inside
 
 METRICS = ("AW_seat", "AW_head", "HA_rms", "SMA_rms", "SD_rms", "TD_rms", "DTL")
 
@@ -31,8 +31,10 @@ def _random_designs(bounds, n, seed):
 # Registry and contract --------------------------------------------------------------------------
 def test_registry_lists_and_builds_both_problems():
     assert {"paper", "ride"} <= set(qcar_gym.problem_names())
-    assert isinstance(qcar_gym.make_problem(), qcar_gym.Problem)
+    # qcar_gym.Problem is the contract every problem is written to; the paper's class is qcar_gym.PaperProblem
+    assert isinstance(qcar_gym.make_problem(), qcar_gym.PaperProblem)
     assert isinstance(qcar_gym.make_problem("ride"), qcar_gym.RideProblem)
+    assert all(isinstance(qcar_gym.make_problem(n), qcar_gym.Problem) for n in ("paper", "ride"))
     paper = qcar_gym.make_problem("paper", road="bump", m=80.0)
     assert paper.params.m == 80.0 and paper.road.name == "bump"
     with pytest.raises(ValueError, match="unknown problem 'nope'.*paper.*ride"):
@@ -55,7 +57,7 @@ def test_paper_problem_has_the_shared_contract():
 
 
 def test_ride_contract(prob):
-    assert prob.names == ("k_c", "c_c", "k_s", "c_s")
+    assert prob.design_names == ("k_c", "c_c", "k_s", "c_s")
     np.testing.assert_array_equal(prob.bounds, qcar_gym.make_problem("paper").bounds)
     assert prob.metric_names == METRICS and prob.objective_names == METRICS
     assert prob.constraint_names == ("rattle", "road_holding")
@@ -356,7 +358,7 @@ def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
 
 def test_no_feasible_design_raises():
     p = qcar_gym.make_problem("ride", road_class="H")
-    with pytest.raises(ValueError, match="no feasible design"):
+    with pytest.raises(qcar_gym.NoFeasibleDesign, match="no feasible design"):
         p.reference("AW_seat")
 
 

@@ -84,7 +84,9 @@ def test_contract_and_fingerprint():
     assert a.fingerprint() == qcar_gym.make_problem("robust").fingerprint()
     assert a.constraint_names == ("rattle", "road_holding")
     assert set(a.evaluate(a.classic["lower"])) == set(a.metric_names)
-    assert "AW_seat" in a.objective_names and a.bounds.shape == (4, 2)
+    # the default objective comes first, by its explicit name; the base metric name is its alias
+    assert a.objective_names[0] == "AW_seat_mean" and a.canonical("AW_seat") == "AW_seat_mean"
+    assert a.bounds.shape == (4, 2)
     p = qcar_gym.make_problem("robust", base="paper", objective="HA")
     assert p.constraint_names == () and p.constraint_function() is None and p.constraints(p.classic["lower"]) == {}
     np.testing.assert_array_equal(p.violation(p.classic["lower"]), [0.0])

@@ -1,5 +1,5 @@
-"""Sharing reference optima between processes (``export_references`` / ``import_references``) for EVERY
-registered problem, by the problem's own objective names."""
+"""Sharing reference optima between processes (``qcar_gym.problems.store``: ``export_references`` /
+``import_references``) for EVERY registered problem, by the problem's own objective names."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import qcar_gym
-import qcar_gym.problems.paper.problem as problem_module
-from qcar_gym.problems.paper.problem import export_references, import_references
-from tolerances import STORED_G_ATOL, STORED_RTOL
+from qcar_gym.problems import store
+from qcar_gym.problems.store import export_references, import_references
+from tests.support.tolerances import STORED_G_ATOL, STORED_RTOL
 
 
 def _no_solving(self, name, **kwargs):
@@ -22,7 +22,7 @@ def _no_solving(self, name, **kwargs):
 def empty_memo(monkeypatch):
     """A process that has solved nothing yet (a fresh worker). Only where the test needs it: the references a test
     solves into an emptied memo are thrown away after it, and later tests would solve them again."""
-    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(store, "_SOLVED", {})
 
 
 # "paper" and "ride" (other registered problems, e.g. "robust", solve references for minutes: not here). "ride"
@@ -53,7 +53,7 @@ def test_ride_references_round_trip_into_a_fresh_process_without_solving(monkeyp
         x = np.array(e["x"])
         assert float(prob.objective(key)(x)[0]) == pytest.approx(e["fun"], rel=STORED_RTOL)
         assert (prob.constraint_function()(x) <= STORED_G_ATOL).all(), key
-    monkeypatch.setattr(problem_module, "_SOLVED", {})  # the worker knows nothing ...
+    monkeypatch.setattr(store, "_SOLVED", {})  # the worker knows nothing ...
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference", _no_solving)  # ... and must not solve
     import_references(data)
     again = qcar_gym.make_problem("ride", road_class="C", speed=20.0)
@@ -76,7 +76,7 @@ def test_paper_and_ride_references_share_one_file(monkeypatch):
     data = {**export_references(paper, ["J_mixed", "HA"]), **export_references(ride, ["AW_seat"])}
     assert set(data) == {paper.fingerprint(), ride.fingerprint()}
     assert set(data[paper.fingerprint()]) == {"mixed", "HA"}  # the alias is stored under its canonical name
-    monkeypatch.setattr(problem_module, "_SOLVED", {})
+    monkeypatch.setattr(store, "_SOLVED", {})
     monkeypatch.setattr(qcar_gym.RideProblem, "solve_reference", _no_solving)
     import_references(json.loads(json.dumps(data)))
     assert ride.reference("AW_seat").fun == data[ride.fingerprint()]["AW_seat"]["fun"]
@@ -104,4 +104,4 @@ def test_malformed_references_raise_naming_the_entry_and_keep_nothing(data, matc
     bad = {**good, **data} if isinstance(data, dict) else data
     with pytest.raises(ValueError, match=match):
         import_references(bad)
-    assert problem_module.known_reference("good", "AW_seat") is None  # checked before anything is kept
+    assert store.known_reference("good", "AW_seat") is None  # checked before anything is kept

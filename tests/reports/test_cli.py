@@ -78,13 +78,13 @@ def test_help_has_no_rest_markup(capsys, argv):
 
 
 def test_reference_refuses_the_package_cache(capsys, monkeypatch):
-    import qcar_gym.problems.paper.problem as problem_module
+    from qcar_gym.problems import store
 
     def no_solving(*a, **k):
         raise AssertionError("started solving")
 
-    monkeypatch.setattr(problem_module, "write_reference_cache", no_solving)
-    package = pathlib.Path(qcar_gym.__file__).parent / "data" / problem_module._CACHE_FILE
+    monkeypatch.setattr(store, "write_references", no_solving)
+    package = pathlib.Path(qcar_gym.__file__).parent / "data" / store.REFERENCES_FILE
     before = package.read_bytes()
     assert main(["reference"]) == exitcodes.EXIT_USAGE
     assert "--force-package-cache" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """``qcar evaluate --problem ride`` and ``qcar ride``: metrics with units, constraint margins, comfort labels."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -9,6 +10,14 @@ import qcar_gym
 from qcar_gym.cli import main
 
 X = ["2500", "250.6", "8000", "1340"]
+
+
+def _shown(text, name):
+    """``(value, unit)`` of the line ``name = VALUE UNIT`` of ``qcar evaluate``'s text (values are printed to 8
+    significant digits)."""
+    found = re.search(rf"^ *{name} = (\S+) (\S+)$", text, flags=re.MULTILINE)
+    assert found is not None, (name, text)
+    return float(found.group(1)), found.group(2)
 
 
 def test_evaluate_ride_json_matches_the_problem(capsys):
@@ -24,14 +33,16 @@ def test_evaluate_ride_json_matches_the_problem(capsys):
     assert out["constraints"] == pytest.approx({k: float(v[0]) for k, v in g.items()}, rel=1e-12)
     assert out["feasible"] == all(float(v[0]) <= 0 for v in g.values())
     assert out["comfort"] == list(qcar_gym.metrics.iso2631.comfort_labels(out["metrics"]["AW_seat"]))
-    assert out["scenario"] == {"road_class": "D", "speed": 20.0, "s_max": 0.05}
+    assert out["config"] == {"road_class": "D", "speed": 20.0, "s_max": 0.05}  # was "scenario"
 
 
 def test_evaluate_ride_text_has_units_margins_and_label(capsys):
     assert main(["evaluate", "--problem", "ride", *X]) == 0
     text = capsys.readouterr().out
-    assert "AW_seat = 0.280172 m/s^2" in text
-    assert "SD_rms = 0.0116666 m" in text
+    value, unit = _shown(text, "AW_seat")
+    assert value == pytest.approx(0.280172, abs=5e-7) and unit == "m/s^2"
+    value, unit = _shown(text, "SD_rms")
+    assert value == pytest.approx(0.0116666, abs=5e-8) and unit == "m"
     assert "rattle = " in text and "(3 SD_rms - s_max <= 0: ok)" in text
     assert "feasible = yes" in text and "comfort = not uncomfortable" in text
     # an infeasible design says so
@@ -49,7 +60,7 @@ def test_evaluate_paper_has_units(capsys):
 
 
 @pytest.mark.parametrize("argv, msg", [
-    (["evaluate", "--speed", "20", *X], "--speed apply to --problem ride only"),
+    (["evaluate", "--speed", "20", *X], "unknown parameter(s) ['speed']"),  # the paper problem has no speed
     (["evaluate", "--problem", "ride", "--road-class", "Z", *X], "road_class must be one of"),
     (["evaluate", "--problem", "ride", "--speed", "-1", *X], "speed must be a finite number > 0"),
     (["evaluate", "--problem", "ride", "100", "250.6", "8000", "1340"], "outside the design box"),

@@ -1,8 +1,8 @@
 """One fresh interpreter shared by two tests of what a new process imports (each start costs ~0.4 CPU-s).
 
-It first imports ``optimizers`` and notes which heavy modules that loaded (tests/test_optimizers.py: none of cma,
+It first imports ``optimizers`` and notes which heavy modules that loaded (tests/optimizers/test_optimizers.py: none of cma,
 torch, stable-baselines3), then, with ``qcar_gym`` still not imported, makes the env through Gymnasium's
-``"module:id"`` prefix and steps it once (tests/test_envs.py). ``optimizers`` does not import ``qcar_gym``, so
+``"module:id"`` prefix and steps it once (tests/envs/test_envs.py). ``optimizers`` does not import ``qcar_gym``, so
 the second check runs in the state it needs; the first one's snapshot is taken before anything else is imported.
 """
 
@@ -15,7 +15,7 @@ import pathlib
 import subprocess
 import sys
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]  # this checkout (the child imports its optimizers, qcar_gym)
+ROOT = pathlib.Path(__file__).resolve().parents[2]  # this checkout (the child imports its optimizers, qcar_gym)
 
 _CODE = """\
 import json, sys
