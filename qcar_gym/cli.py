@@ -150,6 +150,8 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from qcar_gym.problems.registry import problem_names
+
     parser = _Parser(prog="qcar", description=DESCRIPTION)
     parser.add_argument("--version", action=_VersionAction)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -160,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("x", type=float, nargs="+", metavar="X",
                    help="the design, in the problem's order and units (quarter-car problems: K_C [N/m] C_C [N s/m] "
                         "K_S [N/m] C_S [N s/m])")
-    p.add_argument("--problem", default="paper", help="a registered problem (default paper; also ride, robust)")
+    p.add_argument("--problem", default="paper",
+                   help=f"a registered problem: {', '.join(problem_names())} (default paper)")
     p.add_argument("--road-class", default=None, help="shorthand for --set road_class=... (ride: ISO 8608 A-H)")
     p.add_argument("--speed", type=float, default=None, help="shorthand for --set speed=... (ride: [m/s])")
     p.add_argument("--s-max", type=float, default=None, help="shorthand for --set s_max=... (ride: [m])")

@@ -54,7 +54,7 @@ class AmortisedSpec:
                                       # any other registered optimiser runs per test condition
         dataset_sizes = [1, 2, 4, 8]  # K solved conditions of the dataset baselines (nested; charged their nfev)
         seeds = 1                     # repetitions of each method (different seeds, same test set)
-        # penalty = 10.0              # weight of the total violation in the score (default: see experiments.amortised)
+        # penalty = 10.0              # weight of the total violation in the score (default: the problem's exact penalty)
         [amortised.ranges]            # condition ranges (inside the problem's): train and test draw from them
         road_class = ["A", "B", "C"]
         speed = [10.0, 25.0]

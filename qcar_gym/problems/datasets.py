@@ -40,6 +40,8 @@ from qcar_gym.problems.registry import make_problem
 from qcar_gym.problems.store import NoFeasibleDesign, shipped_dataset
 
 #: Accuracy the reference solver guarantees (and its tests check) for each row's optimum.
+#: The most conditions a dataset may have: each one is a reference solve, so more is a typo, not a plan.
+MAX_ROWS = 1_000_000
 SOLVER_ACCURACY = "global over the box, deterministic, objective within 1e-6 relative of the true minimum"
 
 
@@ -61,12 +63,17 @@ class Sampling:
             v = getattr(self, name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < (1 if name == "n" else 0):
                 raise ValueError(f"sampling {name} must be an integer >= {1 if name == 'n' else 0}, got {v!r}")
+        if self.n > MAX_ROWS:
+            raise ValueError(f"sampling n={self.n!r}: at most {MAX_ROWS:_} conditions (each is a reference solve)")
         if isinstance(self.levels, dict):
             object.__setattr__(self, "levels", tuple(sorted(self.levels.items())))
         for name, k in self.levels:
             if isinstance(k, (bool, np.bool_)) or not isinstance(k, (int, np.integer)) or k < 1:
                 raise ValueError(f"sampling levels[{name!r}] must be a positive integer (values of that condition), "
                                  f"got {k!r}")
+        if self.levels and math.prod(k for _, k in self.levels) > MAX_ROWS:
+            raise ValueError(f"sampling levels {dict(self.levels)}: a grid of {math.prod(k for _, k in self.levels):_} "
+                             f"conditions; at most {MAX_ROWS:_} (each is a reference solve)")
 
     def conditions(self, space: ConditionSpace) -> dict[str, np.ndarray]:
         """The conditions this sampling picks from ``space``."""

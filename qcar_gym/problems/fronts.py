@@ -4,8 +4,8 @@ Every problem lists the pairs whose fronts ship (``Problem.front_pairs``: the pa
 the default ride problem's AW_seat-SD_rms under its constraints); they live in ``qcar_gym/data/fronts.json``, keyed
 by the problem's fingerprint and the front method's settings, so a shipped front only ever serves the problem it
 was computed for. :func:`reference_front` returns it at once; any other front is computed by the ε-constraint
-method of :mod:`qcar_gym.references.pareto` once per process. :func:`write_front_cache` (``qcar front --write``)
-regenerates the shipped ones.
+method of :mod:`qcar_gym.references.pareto` once per process. :func:`write_front_cache` regenerates the shipped
+ones (a maintainer's job: ``experiments/scripts/make_samples.py --fronts``).
 """
 
 from __future__ import annotations

@@ -40,6 +40,7 @@ problem's AW_seat-SD_rms) ship with the package; :mod:`qcar_gym.problems.fronts`
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Callable, Sequence
 
 import numpy as np
@@ -153,13 +154,18 @@ class Front:
 
     def to_json(self) -> dict:
         return {"pair": list(self.pair), "F": self.F.tolist(), "X": self.X.tolist(), "nfev": int(self.nfev),
-                "gap_bound": self.gap_bound, "hv_bound": self.hv_bound}
+                **{k: (None if math.isnan(v) else v) for k, v in (("gap_bound", self.gap_bound),
+                                                                   ("hv_bound", self.hv_bound))}}
 
     @classmethod
     def from_json(cls, entry: dict) -> "Front":
         return cls(pair=tuple(entry["pair"]), F=np.array(entry["F"]), X=np.array(entry["X"]),
-                   nfev=int(entry["nfev"]), gap_bound=float(entry.get("gap_bound", "nan")),
-                   hv_bound=float(entry.get("hv_bound", "nan")))
+                   nfev=int(entry["nfev"]), gap_bound=_float_or_nan(entry.get("gap_bound")),
+                   hv_bound=_float_or_nan(entry.get("hv_bound")))
+
+
+def _float_or_nan(value) -> float:
+    return float("nan") if value is None else float(value)
 
 
 def _solve_constrained(f_obj, f_cons, starts_u, scale_obj, scale_cons, nfev_box):
