@@ -41,9 +41,9 @@ PEER_PREFIXES: dict[str, str] = {"nevergrad": "nevergrad_adapter", "optuna": "op
 _CACHE: dict[str, type[Optimizer]] = {}
 
 
-def require(module: str, extra: str = "peers", what: str | None = None):
+def require(module: str, what: str | None = None):
     """Import ``module`` or raise :class:`qcar_gym.utils.extras.MissingExtraError` (the package's one error for a
-    missing extra) naming ``pip install "qcar-gym[<extra>]"``."""
+    missing extra) naming the extra that installs it (:func:`qcar_gym.utils.extras.extra_of`)."""
     return extras.require(module, what or f"the {module.split('.')[0]} peer optimisers")
 
 

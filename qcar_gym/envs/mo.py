@@ -55,9 +55,11 @@ class SeatSuspensionMOEnv(gym.Env[np.ndarray, np.ndarray]):
         base = self.task.base
         names = base.mo_objectives if objectives is None else (
             (objectives,) if isinstance(objectives, str) else tuple(objectives))
-        if not names or len(set(names)) != len(names):
-            raise ValueError(f"objectives={objectives!r}; allowed: distinct metric names of {list(base.metric_names)}")
-        self.objective_names = base.known_metrics(names)
+        if not names or len(set(names)) != len(names) or not set(names) <= set(base.metric_names):
+            raise ValueError(f"objectives={objectives!r}; allowed: distinct metric names of {list(base.metric_names)}"
+                             + (f" (constraints {list(base.constraint_names)} are not objectives)"
+                                if set(names) & set(base.constraint_names) else ""))
+        self.objective_names = names
         self.render_mode = None
         self.action_space = action_space(len(self.task.bounds))
         self.observation_space = observation_space(self.task)

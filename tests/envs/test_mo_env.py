@@ -66,3 +66,10 @@ def test_any_metric_of_the_problem_is_an_objective():
     lo, hi = prob.bounds.T
     m = prob.evaluate(lo + (a.astype(np.float64) + 1) / 2 * (hi - lo))
     np.testing.assert_allclose(r, -np.array([m["HA"][0], m["J_mixed"][0]]), rtol=1e-12)
+
+
+def test_constraints_are_not_objectives():
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"constraints \['rattle', 'road_holding'\] are not objectives"):
+        gym.make("qcar_gym/SeatSuspensionMO-v0", objectives=("AW_seat", "rattle"), problem="ride")

@@ -171,3 +171,10 @@ def test_robust_problem_has_the_whole_problem_contract():
         k: v for k, v in qcar_gym.make_problem("ride").conditions.items() if k != "m"}
     with pytest.raises(ValueError, match="unknown objective"):
         prob.objectives(["nope"])
+
+
+def test_describe_states_the_constraints_once():
+    import qcar_gym
+
+    text = qcar_gym.make_problem("robust").describe()
+    assert text.count("rattle") == 1 and "every driver" in text

@@ -217,8 +217,7 @@ class RobustProblem(Problem):
         d = self.distribution
         dist = (f"uniform on [{d.lo:g}, {d.hi:g}] kg" if d.kind == "uniform"
                 else f"normal, mean {d.mean:g} kg, sd {d.sd:g} kg")
-        cons = (f"; constraints {', '.join(self.constraint_names)} <= 0 for every driver" if self.constraint_names
-                else "")
+        cons = " (its constraints hold for every driver)" if self.constraint_names else ""
         return (f"robust problem: objective {self.default_objective} over driver masses {dist} ({d.nodes} "
                 f"quadrature nodes, {d.worst_points}-mass worst-case grid), base {self.base.describe()}{cons}")
 
