@@ -187,8 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reference", help="recompute a problem's shipped reference optima",
                        description="Solve every objective of a problem (default: the paper preset) afresh and "
-                                   "write them into a reference file, by problem fingerprint (about 3 s for the "
-                                   "paper preset).")
+                                   "write them into a reference file, by problem fingerprint (seconds).")
     p.add_argument("--problem", default="paper", help="a registered problem (default paper)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="a keyword of the problem (repeatable)")
     p.add_argument("--write", default=None, metavar="PATH",

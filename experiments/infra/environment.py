@@ -20,7 +20,7 @@ _VERSIONED = ("qcar-gym", "numpy", "scipy", "gymnasium", "stable-baselines3", "c
 
 @functools.cache
 def _package_versions() -> tuple[tuple[str, str | None], ...]:
-    # read once per process: each metadata lookup scans site-packages (about 20 ms CPU for the eleven, measured)
+    # read once per process: each metadata lookup scans site-packages
     out = []
     for name in _VERSIONED:
         try:

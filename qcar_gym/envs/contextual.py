@@ -35,8 +35,8 @@ class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
     the ideal point OF THAT CONDITION), ``-(f(x) + penalty * v(x))`` on the ride problem with ``v`` the total
     constraint violation (rattle [m] + road holding [1]) and ``penalty`` the ride default unless given
     (:meth:`~qcar_gym.envs.context_task.ContextTask.default_penalty`: the project's one exact-penalty rule,
-    :mod:`qcar_gym.problems.penalty`, pooled over the shipped dataset's conditions -- 436.3 for ``AW_seat``; computed from
-    the dataset's rows on first use, about 7 s CPU, when its card predates the rule).
+    :mod:`qcar_gym.problems.penalty`, pooled over the shipped dataset's conditions; computed from the dataset's rows
+    on first use when its card predates the rule).
 
     ## Starting State
     ``reset`` draws the condition from ``self.np_random`` (uniform over the problem's ranges, or over
@@ -52,8 +52,8 @@ class SeatSuspensionContextEnv(gym.Env[np.ndarray, np.ndarray]):
     ``"optimum"`` ``f*(condition)`` and ``"regret" = f - f*(condition)`` where ``f`` is what the reward is minus
     (so ``regret >= 0`` up to the reference solver's 1e-6 accuracy, 0 at the reference design; ``nan`` where the
     condition has no feasible design). ``f*`` comes from the dataset shipped in the package when the condition is
-    one of its grid points, else from the reference solver (memoised; ~0.5 s for a ride condition, longer for
-    ``J_mixed`` of the paper problem, which needs the condition's ideal point).
+    one of its grid points, else from the reference solver (memoised; longer for ``J_mixed`` of the paper problem,
+    which needs the condition's ideal point).
 
     ## Arguments
     ``gymnasium.make("qcar_gym/SeatSuspensionContext-v0", problem="ride", objective=None,

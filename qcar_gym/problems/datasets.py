@@ -141,8 +141,8 @@ def dataset_penalty(data: Dataset) -> float:
 
     A card written under the current rule holds it (``card["penalty"]``, ``card["penalty_rule"]``). An older card
     (before the rule was shared: it lacks them, or names another rule) is not wrong, only incomplete: the rule is
-    computed now from its rows (their ``objective`` column as ``f*``, the grid evaluated at each condition;
-    about 8 s CPU for the shipped 150-condition ride grid) and memoised in this process."""
+    computed now from its rows (their ``objective`` column as ``f*``, the grid evaluated at each condition) and
+    memoised in this process."""
     card = data.card
     if card.get("penalty_rule") == penalty_rule() and "penalty" in card:
         return float(card["penalty"])

@@ -24,8 +24,8 @@ for a problem's own default, the conditions of a dataset or of a test set otherw
 ``s`` is pooled over the conditions (one range over one max violation), not a max of per-condition ratios: a
 condition where every design is nearly feasible (class A road, low speed: ``max v`` ~ 1e-5 on the ride problem)
 has a per-condition ratio of thousands, and a max over conditions would let it weigh every other condition's
-violations by that (measured on the shipped ride grid: 7 600 against a pooled 4.9). ``r`` pooled IS the max of
-the per-condition ``r``. For one condition the rule is the same either way.
+violations by that (on the shipped ride grid: three orders of magnitude above the pooled value). ``r`` pooled IS
+the max of the per-condition ``r``. For one condition the rule is the same either way.
 
 Each condition's share of the rule is its :class:`PenaltyTerms` (``r``, ``f_min``, ``f_max``, ``v_max``); the
 dataset stores them per row (:mod:`qcar_gym.problems.datasets`), so a weight over any set of its conditions is a pooling of

@@ -12,15 +12,13 @@ Constraints are required for every driver: each constraint value is the max over
 nodes). One robust evaluation of a design is ONE batched call of the base evaluator over ``n x (masses)`` rows
 (per-row driver masses, :mod:`qcar_gym.problems.conditions`); an optimiser's ``nfev`` counts robust evaluations.
 
-Accuracy (measured by ``tests/test_robust.py`` on 20 random designs of the ride problem, against a composite
+Accuracy (tested in ``tests/problems/test_robust.py`` on random designs of the ride problem, against a composite
 Simpson rule over 2001 masses; for the normal, over mean +- 8 sd with the core evaluator): with the default 8
-Gauss-Legendre nodes the mean of every ride metric is within :data:`QUADRATURE_RTOL` (1e-9; measured 7e-12, the
-Simpson rule's own error) relative, 5 nodes give 1.5e-8 and 4 nodes 6e-7; with 5 Gauss-Hermite nodes (the default
-for ``normal``, mean 80 kg, sd 10 kg) within :data:`HERMITE_RTOL` (1e-6; measured 2e-8) of the normal expectation.
-The grid max (13 masses by default) is a lower bound of the true max over the support: exact (to rounding) when
-the metric is monotone in mass, where the max sits at an end of the grid -- the comfort metrics are, over the
-tested designs --, and within :data:`WORST_RTOL` (1e-4; measured 1.3e-5 on ``SD_rms``, 6e-7 m absolute on the
-rattle constraint) otherwise.
+Gauss-Legendre nodes the mean of every ride metric is within :data:`QUADRATURE_RTOL` relative; with 5
+Gauss-Hermite nodes (the default for ``normal``, mean 80 kg, sd 10 kg) within :data:`HERMITE_RTOL` of the normal
+expectation. The grid max (13 masses by default) is a lower bound of the true max over the support: exact (to
+rounding) when the metric is monotone in mass, where the max sits at an end of the grid -- the comfort metrics are,
+over the tested designs --, and within :data:`WORST_RTOL` otherwise.
 
 >>> import qcar_gym
 >>> prob = qcar_gym.make_problem("robust", statistic="mean")
