@@ -57,17 +57,12 @@ def _report(write, out_dir, figures: bool, n_runs: int, n_failed: int) -> pathli
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Run (or resume) a sweep of either track, rebuild summary.csv, write the report; exit = failed runs (<= 63)."""
-    from experiments.config import MOConfig, check_extras, load_any, with_overrides
+    """Run (or resume) a sweep of any track, rebuild summary.csv, write the report; exit = failed runs (<= 63)."""
+    from experiments.config import check_extras, load_any
     from experiments.infra.sweep import MAX_EXIT_STATUS, run_track
 
     config, text = load_any(args.config)  # ValueError -> 64, OSError -> 74 (qcar_gym.cli.main)
-    mo = isinstance(config, MOConfig)
-    if mo:
-        config = _narrow_mo(config, args)
-    else:
-        config = with_overrides(config, optimizers=args.optimizers, objectives=args.objectives, seeds=args.seeds,
-                                budget=args.budget, out=args.out)
+    config = _narrowed(config, args)
     check_extras(config, scheduler=args.scheduler)  # MissingExtraError -> 64, before any run
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
 
@@ -75,20 +70,18 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from experiments.infra.lock import output_lock
 
         with output_lock(pathlib.Path(config.out)):
-            if mo:
-                from experiments.report.mo import write_mo_report
-                from experiments.tracks.mo import MOTrack
-
-                res = run_track(MOTrack(config), config.out, config_data=config.to_dict(), config_text=text,
-                                jobs=jobs, scheduler=args.scheduler, progress=not args.no_progress, locked=True)
-                report = _report(write_mo_report, res.out_dir, not args.no_figures, res.n_runs, res.n_failed)
-                extra_failed = 0
+            plain = _run_track_of(config)
+            extra_failed = 0
+            if plain is not None:  # the MO and control tracks: their runs, then their report
+                track, write = plain
+                res = run_track(track, config.out, config_data=config.to_dict(), config_text=text, jobs=jobs,
+                                scheduler=args.scheduler, progress=not args.no_progress, locked=True)
+                report = _report(write, res.out_dir, not args.no_figures, res.n_runs, res.n_failed)
             else:
                 from experiments.tracks.single import SingleTrack
 
                 res = run_track(SingleTrack(config), config.out, config_data=config.to_dict(), config_text=text,
                                 jobs=jobs, scheduler=args.scheduler, progress=not args.no_progress, locked=True)
-                extra_failed = 0
                 if config.amortised:  # the [[amortised]] tracks, after the problem runs, on --jobs local workers
                     from experiments.tracks.amortised.track import run_amortised
 
@@ -100,13 +93,44 @@ def cmd_bench(args: argparse.Namespace) -> int:
             return report
         print(f"{res.n_runs} runs ({res.n_skipped} already finished, {res.n_ran} run now) in {res.wall_s:.1f} s; "
               f"{res.n_failed} failed")
-        if not mo and config.amortised:
+        if plain is None and config.amortised:
             print(f"amortised tracks: {len(config.amortised)}; {extra_failed} method run(s) failed")
         print(f"summary: {res.out_dir / 'summary.csv'}")
         print(f"report:  {report}")
         return min(res.exit_status + extra_failed, MAX_EXIT_STATUS)
 
     return run_job(job, "qcar bench", config.out)
+
+
+def _run_track_of(config):
+    """``(track, report writer)`` of an MO or control config; ``None`` for the single-objective sweep."""
+    from experiments.config import ControlConfig, MOConfig
+
+    if isinstance(config, MOConfig):
+        from experiments.report.mo import write_mo_report
+        from experiments.tracks.mo import MOTrack
+
+        return MOTrack(config), write_mo_report
+    if isinstance(config, ControlConfig):
+        from experiments.report.control import write_control_report
+        from experiments.tracks.control import ControlTrack
+
+        return ControlTrack(config), write_control_report
+    return None
+
+
+def _narrowed(config, args):
+    """The config with ``--optimizers/--objectives/--seeds/--budget/--out`` applied (per track)."""
+    from experiments.config import ControlConfig, MOConfig, with_overrides
+
+    if isinstance(config, MOConfig):
+        return _narrow_mo(config, args)
+    if isinstance(config, ControlConfig):  # --optimizers: agent labels; --budget: training env-steps
+        if args.objectives:
+            raise ValueError("--objectives does not apply to the control track; edit the config's [[tasks]]")
+        return config.narrowed(agents=args.optimizers, seeds=args.seeds, steps=args.budget, out=args.out)
+    return with_overrides(config, optimizers=args.optimizers, objectives=args.objectives, seeds=args.seeds,
+                          budget=args.budget, out=args.out)
 
 
 def _narrow_mo(config, args):
@@ -124,17 +148,17 @@ def _narrow_mo(config, args):
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Write report.md (and PNGs) for an existing output folder of either track (bad files: 64, 74)."""
+    """Write report.md (and PNGs) for an existing output folder of any track (bad files: 64, 74)."""
     from experiments.config import MOConfig, read_saved
 
     config = read_saved(args.dir)
-    if isinstance(config, MOConfig):
+    plain = _run_track_of(config)
+    if plain is not None:
         if args.ioh:
             raise ValueError("--ioh exports single-objective runs (IOHprofiler's format has one objective); this "
-                             f"folder {args.dir} holds the MO track")
-        from experiments.report.mo import write_mo_report
-
-        print(f"report: {write_mo_report(args.dir, figures=not args.no_figures)}")
+                             f"folder {args.dir} holds the {'MO' if isinstance(config, MOConfig) else 'control'} "
+                             "track")
+        print(f"report: {plain[1](args.dir, figures=not args.no_figures)}")
         return 0
     from experiments.report.single import write_report
 
@@ -159,7 +183,7 @@ def cmd_front(args: argparse.Namespace) -> int:
 
     prob = make_problem(args.problem, **problem_keywords(args))
     pair = check_pair(prob, args.pair)
-    options = FrontOptions(n_eps=args.n_eps)
+    options = FrontOptions(n_eps=args.n_eps, **({} if args.coverage is None else {"coverage": args.coverage}))
 
     def job() -> int:
         front = None if args.recompute else shipped_front(prob, pair, options)
@@ -167,10 +191,18 @@ def cmd_front(args: argparse.Namespace) -> int:
         if front is None:
             from experiments.infra.progress import progress_bar
 
-            total = 2 * options.n_eps + options.refine
-            with progress_bar(total, desc=f"qcar front {','.join(pair)}", disable=args.no_progress,
-                              unit="step") as bar:
-                front = compute_front(prob, pair, options=options, progress=lambda msg: bar.update(1))
+            fixed = {"sweep": 2 * options.n_eps, "refine": options.refine}
+            with progress_bar(sum(fixed.values()), desc=f"qcar front {','.join(pair)}", disable=args.no_progress,
+                              unit="solve") as bar:
+                def show(event):
+                    # steps of the stages before this one count in full; the gap stage's total is an estimate
+                    before = {"sweep": 0, "refine": fixed["sweep"], "gaps": sum(fixed.values())}[event.stage]
+                    if event.stage == "gaps":
+                        bar.total = before + event.total
+                    bar.n = before + event.done
+                    bar.set_postfix_str(event.message[-60:], refresh=True)
+
+                front = compute_front(prob, pair, options=options, progress=show)
             source = f"computed ({front.nfev} evaluations)"
         entry = {"problem": prob.name, "fingerprint": prob.fingerprint(), **front.to_json()}
         atomic_write_text(args.out, json.dumps(entry, indent=1) + "\n")
@@ -186,20 +218,23 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "bench", help="run the optimiser benchmark (resumable) and write summary.csv and report.md",
-        description="Run every (problem, optimiser, seed) of a config, or every (front, method, seed) of an MO config "
-                    "([experiment] track = \"mo\"). Finished runs are skipped on rerun. " + _BENCH_EXITS)
+        description="Run every (problem, optimiser, seed) of a config, every (front, method, seed) of an MO config "
+                    "([experiment] track = \"mo\") or every (task, agent, seed) of an RL control config (track = "
+                    "\"control\"). Finished runs are skipped on rerun. " + _BENCH_EXITS)
     p.add_argument("--config", default=None,
                    help="TOML config (default: the packaged experiments/configs/default.toml)")
     p.add_argument("--out", default=None, help="output folder (default: the config's experiment.out)")
     p.add_argument("--jobs", type=_positive, default=None,
                    help="local worker processes (default: the CPU count); 1 runs in-process")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask distributed scheduler address, e.g. tcp://HOST:PORT, for the runs (either track; "
+                   help="Dask distributed scheduler address, e.g. tcp://HOST:PORT, for the runs (any track; "
                         "[[amortised]] tracks still run on --jobs local workers)")
-    p.add_argument("--optimizers", type=_names, default=None, metavar="A,B", help="only these optimiser labels")
+    p.add_argument("--optimizers", type=_names, default=None, metavar="A,B",
+                   help="only these optimiser labels (MO: method labels; control: agent labels)")
     p.add_argument("--objectives", type=_names, default=None, metavar="X,Y", help="only these objectives")
     p.add_argument("--seeds", type=_positive, default=None, metavar="N", help="seeds per (problem, optimiser)")
-    p.add_argument("--budget", type=_positive, default=None, metavar="N", help="evaluations per run")
+    p.add_argument("--budget", type=_positive, default=None, metavar="N",
+                   help="evaluations per run (control track: training env-steps)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true",
                    help="report tables only, no PNG figures (drawing is most of a small sweep's report time)")
@@ -215,6 +250,9 @@ def register(subparsers) -> None:
     p.add_argument("--pair", type=_names, required=True, metavar="A,B", help="two objectives, e.g. HA,SD")
     p.add_argument("--out", required=True, help="JSON file to write")
     p.add_argument("--n-eps", type=_positive, default=30, help="epsilon values per sweep (default 30)")
+    p.add_argument("--coverage", type=float, default=None, metavar="SHARE",
+                   help="largest share of the front's hypervolume that its gaps may hide together (default: the "
+                        "shipped fronts' setting, 0.001)")
     p.add_argument("--recompute", action="store_true", help="compute the front even when one is shipped")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_front, road_class=None, speed=None, s_max=None)

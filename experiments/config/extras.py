@@ -8,8 +8,12 @@ from qcar_gym.utils.extras import MissingExtraError, available, extra_of
 
 def needed_modules(config) -> list[tuple[str, str]]:
     """``(module, what needs it)`` of every optional package a config's runs and report import."""
+    from experiments.config.control import ControlConfig
+    from experiments.config.control import needed_modules as control_needs
     from experiments.config.mo import MOConfig
 
+    if isinstance(config, ControlConfig):
+        return control_needs(config)
     needs: list[tuple[str, str]] = []
     if isinstance(config, MOConfig):
         from optimizers.mo import required_modules

@@ -1,0 +1,377 @@
+"""The RL control benchmark config (``[experiment] track = "control"``): tasks x agents x seeds at one budget of
+training env-steps, each run evaluated on the same held-out seeded roads.
+
+::
+
+    [experiment]
+    track = "control"
+    steps = 20000          # training env-steps per run (summed over the agent's sub-envs)
+    seeds = 3              # runs per (task, agent)
+    master_seed = 2007
+    out = "results/control"
+    eval_episodes = 64     # held-out seeded roads per evaluation (>= 2: the standard error needs two)
+    checkpoints = 5        # evaluations during training, at steps/checkpoints, 2 steps/checkpoints, ... steps
+
+    [[tasks]]              # keywords of qcar_gym/SeatSuspensionControl-v0 (qcar_gym.control.ControlSetup)
+    name = "suspension"    # label; default: the actuator (with "-sensors" for the sensors observation)
+    actuator = "suspension"
+    # observation, m, road_class, speed, s_max, design, dt, T, rho_sd, rho_td, rho_u, u_ref, u_max, c_min, c_max,
+    # sensor_noise; not condition_distribution or params (objects, not TOML values)
+
+    [[agents]]
+    name = "ppo"           # label; algorithm defaults to it
+    algorithm = "ppo"      # ppo, sac, td3, a2c, ddpg (stable-baselines3), or any SB3-like class as "module:Class"
+    n_envs = 8             # sub-envs of the training ControlVecEnv (default 1)
+    policy = "MlpPolicy"   # the algorithm's policy (default "MlpPolicy")
+    [agents.options]       # keyword options of the algorithm's constructor
+    n_steps = 250
+    policy_kwargs = { net_arch = [64, 64], activation_fn = "Tanh" }
+    # off-policy: train_freq = 4 or [4, "step"]; action_noise = { kind = "normal", sigma = 0.1 }
+
+Every check runs when the config loads: unknown keys, labels that are no file names, ``steps``/``seeds`` not
+positive, env keywords (by building the task's ``ControlSetup``), algorithms (resolved), option names against the
+algorithm's constructor, options the track sets itself, and checkpoints that an algorithm's rollouts cannot hit
+exactly (an on-policy algorithm learns in rollouts of ``n_steps x n_envs`` env-steps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import math
+from typing import Any
+
+from experiments.config.common import (NO_ENTRIES, Table, check_keys, check_label, freeze, plain, positive_int,
+                                       thaw)
+
+#: The value of ``[experiment] track`` that selects this track.
+TRACK = "control"
+#: Short names of the stable-baselines3 algorithms with continuous actions.
+ALGORITHMS: dict[str, str] = {"ppo": "stable_baselines3:PPO", "sac": "stable_baselines3:SAC",
+                              "td3": "stable_baselines3:TD3", "a2c": "stable_baselines3:A2C",
+                              "ddpg": "stable_baselines3:DDPG"}
+#: Constructor keywords the track sets itself (an agent's options may not).
+RESERVED_OPTIONS = ("policy", "env", "seed", "verbose", "tensorboard_log", "_init_setup_model")
+#: Activation functions an option ``policy_kwargs.activation_fn`` may name (``torch.nn`` classes).
+ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "SiLU", "GELU")
+#: Kinds of an ``action_noise`` option (``stable_baselines3.common.noise``).
+ACTION_NOISES = ("normal", "ornstein-uhlenbeck")
+#: Env keywords a task may not set (they take Python objects).
+OBJECT_KEYWORDS = ("condition_distribution", "params")
+
+_EXPERIMENT_KEYS = ("track", "name", "steps", "seeds", "master_seed", "out", "eval_episodes", "checkpoints")
+_AGENT_KEYS = ("name", "algorithm", "n_envs", "policy", "options")
+
+
+def _env_keywords() -> tuple[str, ...]:
+    from qcar_gym.control.setup import ControlSetup
+
+    return tuple(f.name for f in dataclasses.fields(ControlSetup) if f.name not in OBJECT_KEYWORDS)
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    """A control task: keywords of the env (:class:`~qcar_gym.control.setup.ControlSetup`) under a label."""
+
+    name: str
+    env_kwargs: Table = NO_ENTRIES
+
+    def kwargs(self) -> dict:
+        """The env keywords as Python values (arrays as tuples)."""
+        return {k: thaw(v) for k, v in self.env_kwargs}
+
+    def make_setup(self):
+        """The task's validated :class:`~qcar_gym.control.setup.ControlSetup`."""
+        from qcar_gym.control.setup import ControlSetup
+
+        return ControlSetup(**self.kwargs())
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, **plain(self.kwargs())}
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentSpec:
+    """An RL agent: an SB3(-like) algorithm (``"module:Class"``), its policy, sub-envs and options, under a label."""
+
+    name: str
+    algorithm: str
+    n_envs: int = 1
+    policy: str = "MlpPolicy"
+    options: Table = NO_ENTRIES
+
+    def kwargs(self) -> dict:
+        """The options as plain Python values (TOML arrays as lists)."""
+        return plain(thaw(self.options))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "algorithm": self.algorithm, "n_envs": self.n_envs, "policy": self.policy,
+                "options": self.kwargs()}
+
+
+@dataclasses.dataclass(frozen=True)
+class ControlConfig:
+    """A parsed control config (see the module docstring)."""
+
+    steps: int
+    seeds: int
+    master_seed: int
+    out: str
+    tasks: tuple[TaskSpec, ...]
+    agents: tuple[AgentSpec, ...]
+    eval_episodes: int = 64
+    checkpoints: int = 5
+    name: str = "RL control benchmark"
+
+    def to_dict(self) -> dict:
+        return {"experiment": {"track": TRACK, "name": self.name, "steps": self.steps, "seeds": self.seeds,
+                               "master_seed": self.master_seed, "out": self.out,
+                               "eval_episodes": self.eval_episodes, "checkpoints": self.checkpoints},
+                "tasks": [t.to_dict() for t in self.tasks], "agents": [a.to_dict() for a in self.agents]}
+
+    def replace(self, **changes) -> "ControlConfig":
+        return dataclasses.replace(self, **changes)
+
+    def narrowed(self, *, agents: list[str] | None = None, seeds: int | None = None, steps: int | None = None,
+                 out: str | None = None) -> "ControlConfig":
+        """The config for a quick run (the CLI's ``--optimizers`` (agent labels), ``--seeds``, ``--budget`` (training
+        env-steps) and ``--out``), checked again; ``ValueError`` for a label not in the config."""
+        data = self.to_dict()
+        exp = data["experiment"]
+        for key, value in (("seeds", seeds), ("steps", steps), ("out", out)):
+            if value is not None:
+                exp[key] = value
+        if agents is not None:
+            known = [a["name"] for a in data["agents"]]
+            unknown = [n for n in agents if n not in known]
+            if unknown:
+                raise ValueError(f"--optimizers names agents {unknown} that are not in the config; allowed: {known}")
+            data["agents"] = [next(a for a in data["agents"] if a["name"] == n) for n in agents]
+        return control_config_from_dict(data)
+
+
+def is_control_config(data: dict) -> bool:
+    """Whether a parsed config selects this track (``[experiment] track = "control"``)."""
+    return isinstance(data.get("experiment"), dict) and data["experiment"].get("track") == TRACK
+
+
+def resolve_algorithm(algorithm: str) -> type:
+    """The class an agent's ``algorithm`` names (a short name of :data:`ALGORITHMS` or ``"module:Class"``).
+
+    Raises ``ValueError`` naming the value and what is allowed (no such module or class, or a class without
+    ``learn`` and ``predict``); :class:`~qcar_gym.utils.extras.MissingExtraError` for a stable-baselines3 name
+    without the ``rl`` extra.
+    """
+    from qcar_gym.utils.extras import require
+
+    path = ALGORITHMS.get(algorithm, algorithm)
+    module, _, cls_name = path.partition(":")
+    if not module or not cls_name:
+        raise ValueError(f"algorithm {algorithm!r}: allowed: {sorted(ALGORITHMS)} or an SB3-like class as "
+                         "'module:Class'")
+    if module.split(".")[0] == "stable_baselines3":
+        mod = require(module, f"the control track's agent {algorithm!r}")
+    else:
+        try:
+            mod = importlib.import_module(module)
+        except ImportError as exc:
+            raise ValueError(f"algorithm {algorithm!r}: module {module!r} cannot be imported ({exc})") from None
+    cls = getattr(mod, cls_name, None)
+    if not (isinstance(cls, type) and callable(getattr(cls, "learn", None))
+            and callable(getattr(cls, "predict", None))):
+        raise ValueError(f"algorithm {algorithm!r}: {module} has no class {cls_name!r} with learn() and predict() "
+                         "(an SB3 algorithm or one like it)")
+    return cls
+
+
+def rollout_steps(cls: type, n_envs: int, options: dict) -> int:
+    """The env-steps an agent of class ``cls`` takes between two chances to stop: ``n_steps x n_envs`` for an SB3
+    on-policy algorithm, ``train_freq x n_envs`` for an off-policy one, ``n_envs`` otherwise."""
+    try:
+        from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    except ImportError:
+        return n_envs
+    params = inspect.signature(cls.__init__).parameters
+
+    def option(key: str, fallback: Any) -> Any:
+        default = params[key].default if key in params else inspect.Parameter.empty
+        return options.get(key, fallback if default is inspect.Parameter.empty else default)
+
+    if issubclass(cls, OnPolicyAlgorithm):
+        return int(option("n_steps", 1)) * n_envs
+    if issubclass(cls, OffPolicyAlgorithm):
+        freq = option("train_freq", 1)
+        return int(freq[0] if isinstance(freq, (list, tuple)) else freq) * n_envs
+    return n_envs
+
+
+def _check_number(where: str, value: Any, *, low: float = 0.0, high: float = math.inf,
+                  integer: bool = False) -> None:
+    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
+    if isinstance(value, bool) or not ok or not (math.isfinite(value) and low < value <= high):
+        kind = "an integer" if integer else "a finite number"
+        raise ValueError(f"{where} must be {kind} in ({low:g}, {high:g}], got {value!r}")
+
+
+def check_options(where: str, options: dict, cls: type | None) -> None:
+    """``ValueError`` naming the option, its value and what is allowed: an option the track sets, an
+    ``action_noise``, ``train_freq`` or ``policy_kwargs.activation_fn`` it cannot build, a bad common value, or
+    (with the class) a name its constructor does not take."""
+    reserved = sorted(set(options) & set(RESERVED_OPTIONS))
+    if reserved:
+        raise ValueError(f"{where}: option(s) {reserved} are set by the control track (policy: the agent's 'policy' "
+                         f"key); not allowed: {list(RESERVED_OPTIONS)}")
+    for key in ("learning_rate", "tau"):
+        if key in options:
+            _check_number(f"{where}.{key}", options[key], high=1.0 if key == "tau" else math.inf)
+    if "gamma" in options:
+        _check_number(f"{where}.gamma", options["gamma"], high=1.0)
+    for key in ("n_steps", "batch_size", "n_epochs", "buffer_size", "learning_starts"):
+        if key in options:
+            _check_number(f"{where}.{key}", options[key], low=-1 if key == "learning_starts" else 0, integer=True)
+    freq = options.get("train_freq", 1)
+    if isinstance(freq, list) and len(freq) == 2 and freq[1] == "step":
+        freq = freq[0]
+    if isinstance(freq, bool) or not isinstance(freq, int) or freq < 1:
+        raise ValueError(f"{where}.train_freq must be a positive number of steps (or [n, \"step\"]; the "
+                         f"checkpoints count env-steps, not episodes), got {options['train_freq']!r}")
+    noise = options.get("action_noise")
+    if noise is not None:
+        if not (isinstance(noise, dict) and set(noise) == {"kind", "sigma"} and noise["kind"] in ACTION_NOISES):
+            raise ValueError(f"{where}.action_noise must be a table {{kind = ..., sigma = ...}} with kind one of "
+                             f"{list(ACTION_NOISES)}, got {noise!r}")
+        _check_number(f"{where}.action_noise.sigma", noise["sigma"])
+    pk = options.get("policy_kwargs", {})
+    if not isinstance(pk, dict):
+        raise ValueError(f"{where}.policy_kwargs must be a table (e.g. {{net_arch = [64, 64]}}), got {pk!r}")
+    if "activation_fn" in pk and pk["activation_fn"] not in ACTIVATIONS:
+        raise ValueError(f"{where}.policy_kwargs.activation_fn must be one of {list(ACTIVATIONS)} (torch.nn), got "
+                         f"{pk['activation_fn']!r}")
+    if cls is None:
+        return
+    params = inspect.signature(cls.__init__).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        allowed = [k for k in list(params)[1:] if k not in RESERVED_OPTIONS]
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise ValueError(f"{where}: unknown option(s) {unknown} of {cls.__module__}.{cls.__name__}; allowed: "
+                             f"{allowed}")
+
+
+def _task(i: int, t: Any) -> TaskSpec:
+    where = f"tasks[{i}]"
+    objects = sorted(set(t) & set(OBJECT_KEYWORDS)) if isinstance(t, dict) else []
+    if objects:
+        raise ValueError(f"{where}: the env keyword(s) {objects} take Python objects and cannot be set in a config; "
+                         f"allowed: {list(_env_keywords())}")
+    check_keys(where, t, ("name", *_env_keywords()))
+    kwargs = {k: v for k, v in t.items() if k != "name"}
+    spec = TaskSpec(name="-", env_kwargs=freeze(where, kwargs))
+    try:
+        setup = spec.make_setup()
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{where}: {exc}") from None
+    default = setup.actuator + ("-sensors" if setup.observation != "state" else "")
+    return dataclasses.replace(spec, name=check_label(f"{where}.name", t.get("name", default)))
+
+
+def _agent(i: int, t: Any, steps: int, checkpoints: int, check_agents: bool) -> AgentSpec:
+    from qcar_gym.utils.extras import available
+
+    where = f"agents[{i}]"
+    check_keys(where, t, _AGENT_KEYS)
+    if "name" not in t:
+        raise ValueError(f"{where}.name is required (a label; algorithm defaults to it)")
+    name = check_label(f"{where}.name", t["name"])
+    algorithm = t.get("algorithm", name)
+    if not isinstance(algorithm, str) or not (algorithm in ALGORITHMS or ":" in algorithm):
+        raise ValueError(f"{where}.algorithm={algorithm!r}; allowed: {sorted(ALGORITHMS)} or an SB3-like class as "
+                         "'module:Class'")
+    n_envs = positive_int(f"{where}.n_envs", t.get("n_envs", 1))
+    policy = t.get("policy", "MlpPolicy")
+    if not isinstance(policy, str) or not policy:
+        raise ValueError(f"{where}.policy must be the name of the algorithm's policy (e.g. 'MlpPolicy'), got "
+                         f"{policy!r}")
+    opts = t.get("options", {})
+    if not isinstance(opts, dict):
+        raise ValueError(f"{where}.options must be a table of the algorithm's keyword options, got {opts!r}")
+    spec = AgentSpec(name=name, algorithm=algorithm, n_envs=n_envs, policy=policy, options=freeze(where, opts))
+    # stable-baselines3 itself missing: the extras check names the extra once, after the config has loaded
+    cls = None
+    if check_agents and (ALGORITHMS.get(algorithm, algorithm).split(":")[0].split(".")[0] != "stable_baselines3"
+                         or available("stable_baselines3")):
+        try:
+            cls = resolve_algorithm(algorithm)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+    check_options(f"{where}.options", spec.kwargs(), cls)
+    if cls is not None:
+        chunk, grain = steps // checkpoints, rollout_steps(cls, n_envs, spec.kwargs())
+        if chunk % grain:
+            raise ValueError(f"{where} ({algorithm}) learns in rollouts of {grain} env-steps (n_steps or train_freq "
+                             f"x n_envs), which do not divide the {chunk} env-steps between two checkpoints "
+                             "(experiment.steps / experiment.checkpoints): change its options or the steps")
+    return spec
+
+
+def _labels(what: str, items) -> None:
+    if not items:
+        raise ValueError(f"the config has no [[{what}]]; allowed: at least one")
+    labels = [x.name for x in items]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"[[{what}]] labels repeat: {labels}")
+
+
+def control_config_from_dict(data: dict, *, check_agents: bool = True) -> ControlConfig:
+    """Validate a parsed control config; every problem raises ``ValueError`` naming the field, the value and what
+    is allowed. ``check_agents=False`` (a saved config, read for its report) does not import the algorithms."""
+    check_keys("the config", data, ("experiment", "tasks", "agents"))
+    exp = data.get("experiment", {})
+    check_keys("[experiment]", exp, _EXPERIMENT_KEYS)
+    if exp.get("track") != TRACK:
+        raise ValueError(f"[experiment] track={exp.get('track')!r}; allowed: {TRACK!r} for this track")
+    for key in ("tasks", "agents"):
+        if not isinstance(data.get(key, []), list):
+            raise ValueError(f"{key} must be an array of tables ([[{key}]]), got {data[key]!r}")
+    steps = positive_int("experiment.steps", exp.get("steps", 20000))
+    checkpoints = positive_int("experiment.checkpoints", exp.get("checkpoints", 5))
+    if steps % checkpoints:
+        raise ValueError(f"experiment.steps ({steps}) must be a multiple of experiment.checkpoints ({checkpoints}): "
+                         "the evaluations are at equal numbers of env-steps")
+    eval_episodes = positive_int("experiment.eval_episodes", exp.get("eval_episodes", 64))
+    if eval_episodes < 2:
+        raise ValueError(f"experiment.eval_episodes must be at least 2 (the standard error needs two), got "
+                         f"{eval_episodes!r}")
+    tasks = [_task(i, t) for i, t in enumerate(data.get("tasks", []))]
+    agents = [_agent(i, t, steps, checkpoints, check_agents) for i, t in enumerate(data.get("agents", []))]
+    _labels("tasks", tasks)
+    _labels("agents", agents)
+    master = exp.get("master_seed", 2007)
+    if isinstance(master, bool) or not isinstance(master, int) or master < 0:
+        raise ValueError(f"experiment.master_seed must be a non-negative integer, got {master!r}")
+    out = exp.get("out", "results/control")
+    if not isinstance(out, str) or not out:
+        raise ValueError(f"experiment.out must be a non-empty path string, got {out!r}")
+    name = exp.get("name", ControlConfig.name)
+    if not isinstance(name, str):
+        raise ValueError(f"experiment.name must be a string, got {name!r}")
+    return ControlConfig(steps=steps, seeds=positive_int("experiment.seeds", exp.get("seeds", 3)),
+                         master_seed=master, out=out, tasks=tuple(tasks), agents=tuple(agents),
+                         eval_episodes=eval_episodes, checkpoints=checkpoints, name=name)
+
+
+def needed_modules(config: ControlConfig) -> list[tuple[str, str]]:
+    """``(module, what needs it)``: torch and stable-baselines3 for every run (the training env is an SB3
+    ``VecEnv``), and the top-level module of each agent's ``module:Class``."""
+    needs = [(mod, "the control track (SB3 VecEnv, torch)") for mod in ("torch", "stable_baselines3")]
+    for a in config.agents:
+        module = ALGORITHMS.get(a.algorithm, a.algorithm).split(":")[0]
+        needs.append((module.split(".")[0], f"agent {a.name!r} ({a.algorithm})"))
+    return needs
+
+
+__all__ = ["ACTIVATIONS", "ACTION_NOISES", "ALGORITHMS", "AgentSpec", "ControlConfig", "OBJECT_KEYWORDS",
+           "RESERVED_OPTIONS", "TRACK", "TaskSpec", "check_options", "control_config_from_dict", "is_control_config",
+           "needed_modules", "resolve_algorithm", "rollout_steps"]
