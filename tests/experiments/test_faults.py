@@ -528,7 +528,7 @@ def test_kill_9_of_the_job_ends_its_workers_and_the_next_one_resumes(track, tmp_
 
 
 # Dask: the single sweep and the MO track alike -----------------------------------------------------------------------
-@pytest.mark.parametrize("track", ["single", "mo"])
+@pytest.mark.parametrize("track", ["single", "mo", "control"])
 def test_dask_local_cluster_runs_the_track(track, tmp_path):
     distributed = pytest.importorskip("distributed")
     local, dask = tmp_path / "local", tmp_path / "dask"
