@@ -1,8 +1,9 @@
 """qcar-gym: quarter car with seated driver, its ride-comfort metrics and seat/suspension design problems.
 
 Importing the package registers the Gymnasium environments (``qcar_gym/SeatSuspension-v0`` and the others of
-:mod:`qcar_gym.envs`) and the design problems (:func:`make_problem`); everything else is imported on first use, so
-``import qcar_gym`` stays cheap.
+:mod:`qcar_gym.envs`; at once when Gymnasium is already imported, else as soon as it is,
+:mod:`qcar_gym.utils.post_import`) and the design problems (:func:`make_problem`); everything else, numpy
+included, is imported on first use, so ``import qcar_gym`` stays cheap.
 
 Layers, lowest first (a module imports only from its own layer or below): ``utils`` -> ``model`` (parameters,
 state space, roads, simulation) -> ``metrics`` (step, sampled-road and stationary metrics, ISO 2631) ->
@@ -14,7 +15,15 @@ from __future__ import annotations
 
 import importlib
 
-from qcar_gym import envs as envs  # registers the Gymnasium ids (lazy entry points: imports no env module)
+from qcar_gym.utils.post_import import when_imported
+
+
+def _register_envs() -> None:
+    """Register the Gymnasium ids (lazy entry points: imports no env module)."""
+    importlib.import_module("qcar_gym.envs")
+
+
+when_imported("gymnasium", _register_envs)
 
 __version__ = "0.1.0"
 
@@ -35,7 +44,7 @@ _EXPORTS: dict[str, str] = {
     "RideProblem": "qcar_gym.problems.ride.problem", "RideScenario": "qcar_gym.problems.ride.problem",
     "RobustProblem": "qcar_gym.problems.robust.problem", "MassDistribution": "qcar_gym.problems.robust.problem",
 }
-_SUBMODULES = ("iso2631",)
+_SUBMODULES = ("iso2631", "envs")
 
 
 def __getattr__(name: str):
@@ -43,6 +52,8 @@ def __getattr__(name: str):
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
     elif name == "iso2631":
         value = importlib.import_module("qcar_gym.metrics.iso2631")
+    elif name == "envs":
+        value = importlib.import_module("qcar_gym.envs")
     else:
         raise AttributeError(f"module 'qcar_gym' has no attribute {name!r}")
     globals()[name] = value
@@ -53,4 +64,4 @@ def __dir__() -> list[str]:
     return sorted([*globals(), *_EXPORTS, *_SUBMODULES])
 
 
-__all__ = sorted([*_EXPORTS, *_SUBMODULES, "envs"])
+__all__ = sorted([*_EXPORTS, *_SUBMODULES])

@@ -1,7 +1,8 @@
 """The qcar command: evaluate, reproduce, reference, and the benchmark's bench and report.
 
-Start-up is kept light: at import time this module loads argparse, json and numpy only; each subcommand imports
-what it needs when it runs (``qcar evaluate`` never loads cma, matplotlib, torch or Dask). The benchmark
+Start-up is kept light: at import time this module loads argparse and json only (``qcar --version`` answers before
+any parser is built); each subcommand imports what it needs when it runs (``qcar evaluate`` never loads cma,
+matplotlib, torch or Dask). The benchmark
 subcommands' parsers come from :mod:`experiments.cli`, imported when the parser is built (the core package never
 imports ``experiments`` at module import time). Exit statuses: :mod:`qcar_gym.utils.exitcodes`.
 """
@@ -12,8 +13,6 @@ import argparse
 import json
 import re
 import sys
-
-import numpy as np
 
 from qcar_gym.utils.exitcodes import EXIT_IOERR, EXIT_USAGE, io_error_message
 
@@ -27,14 +26,10 @@ _NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infin
 
 
 def _version() -> str:
-    from importlib import metadata
+    """The package's version (:data:`qcar_gym.__version__`, tested equal to the installed metadata's)."""
+    from qcar_gym import __version__
 
-    try:
-        return metadata.version("qcar-gym")
-    except metadata.PackageNotFoundError:  # run from a source tree that is not installed
-        from qcar_gym import __version__
-
-        return __version__
+    return __version__
 
 
 class _VersionAction(argparse.Action):
@@ -77,6 +72,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if len(args.x) != d:
         raise ValueError(f"problem {prob.name!r} takes {d} design values {list(prob.design_names)}, got "
                          f"{len(args.x)}: {args.x}")
+    import numpy as np
+
     x = np.array(args.x, dtype=float)
     m = {k: float(v[0]) for k, v in prob.evaluate(x).items()}
     g = {k: float(v[0]) for k, v in prob.constraints(x).items()}
@@ -213,6 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``qcar`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # the one answer that needs no parser (building it imports every subcommand's module)
+        print(f"qcar-gym {_version()}")
+        return 0
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -61,10 +61,15 @@ def test_evaluate_negative_number_in_any_position_and_with_json(capsys):
 
 
 def test_version(capsys):
+    from importlib import metadata
+
     import qcar_gym
 
-    with pytest.raises(SystemExit) as exc:
-        main(["--version"])
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"qcar-gym {qcar_gym.__version__}"
+    assert qcar_gym.__version__ == metadata.version("qcar-gym")  # the installed version, not a stale copy
+    with pytest.raises(SystemExit) as exc:  # among other options, argparse's action answers the same
+        main(["--version", "evaluate"])
     assert exc.value.code == 0
     assert capsys.readouterr().out.strip() == f"qcar-gym {qcar_gym.__version__}"
 
