@@ -45,7 +45,21 @@ def _curve(recs: list[dict]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     return ev, med, worst, feas
 
 
-def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
+def regret_label(spec: AmortisedSpec) -> str:
+    """The regret axis label: ``s(x, c) - f*(c)`` is a difference of objective values (an absolute regret, not a
+    relative one), so its unit is the track objective's unit in the problem's
+    :attr:`~qcar_gym.problems.base.Problem.units`."""
+    from qcar_gym.problems.registry import make_problem
+
+    prob = make_problem(spec.problem)
+    metric = prob.metric_of(prob.canonical(spec.objective))
+    unit = prob.units.get(metric, "")
+    return f"regret s(x, c) - f*(c) of {metric} [{unit or 'unit not declared'}]"
+
+
+def regret_figure(spec: AmortisedSpec, curves: dict):
+    """The ``amortised-<name>.png`` figure (not saved): median (solid) and worst (dashed) regret per method against
+    total evaluations, log-log."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -56,11 +70,18 @@ def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
         c = f"C{i}"
         ax.plot(ev, np.maximum(med, PLOT_FLOOR), "-o", color=c, label=f"{m} median")
         ax.plot(ev, np.maximum(worst, PLOT_FLOOR), "--", color=c, marker="v", label=f"{m} worst")
-    ax.set(xscale="log", yscale="log", xlabel="total evaluations", ylabel="regret s(x, c) - f*(c)",
+    ax.set(xscale="log", yscale="log", xlabel="total evaluations", ylabel=regret_label(spec),
            title=f"amortised track {spec.name}: {spec.test_size} held-out conditions")
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
+    return fig
+
+
+def _figure(spec: AmortisedSpec, curves: dict, path: pathlib.Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig = regret_figure(spec, curves)
     atomic_savefig(fig, path, dpi=_DPI)
     plt.close(fig)
 
@@ -104,4 +125,4 @@ def amortised_section(config: ExperimentConfig, out_dir: str | pathlib.Path, *, 
     return lines
 
 
-__all__ = ["PLOT_FLOOR", "amortised_section"]
+__all__ = ["PLOT_FLOOR", "amortised_section", "regret_figure", "regret_label"]

@@ -97,6 +97,45 @@ def _q(a):
     return np.percentile(a, [25, 50, 75])
 
 
+def front_figure(title: str, front_F: np.ndarray, finals: dict[str, np.ndarray], ts: np.ndarray,
+                 hv: dict[str, np.ndarray], landmarks: dict[str, np.ndarray], labels: tuple[str, str],
+                 colors: dict[str, str] | None = None):
+    """The ``<front>.png`` figure (not saved): the reference front ``front_F`` ``(k, 2)``, each method's final
+    non-dominated set ``finals[method]`` ``(n, 2)`` and the ``landmarks`` on log-log axes (left, axis ``labels``),
+    and each method's HV ratio ``hv[method]`` ``(runs, len(ts))`` against evaluations ``ts`` (right), in
+    ``colors[method]`` (default: ``C0``, ``C1``, ... in the order of ``finals``).
+
+    Both legends sit below their panels, outside the axes (the constrained layout makes room for them), so that
+    neither covers a point or a curve."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.5, 5), dpi=_DPI, layout="constrained")
+    ax.plot(front_F[:, 0], front_F[:, 1], "k-", lw=2, alpha=0.5, label="reference front", zorder=1)
+    for j, (name, nd) in enumerate(finals.items()):
+        color = (colors or {}).get(name, f"C{j}")
+        ax.plot(nd[:, 0], nd[:, 1], "o", ms=4, color=color, label=f"{name} (median run)", zorder=2)
+        H = hv[name]
+        ax2.plot(ts, np.median(H, axis=0), "-", color=color, label=name)
+        ax2.fill_between(ts, np.percentile(H, 25, axis=0), np.percentile(H, 75, axis=0), color=color, alpha=0.2)
+    for (label, v), mk in zip(landmarks.items(), "sDv^<>*P"):
+        ax.plot(v[0], v[1], mk, ms=9, mfc="none", mec="k", mew=1.5, label=label, zorder=3)
+    ax.set_xlabel(labels[0])
+    ax.set_ylabel(labels[1])
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, borderaxespad=0.0)
+    ax2.set_xscale("log")
+    ax2.set_xlabel("evaluations")
+    ax2.set_ylabel("HV ratio (median, IQR band)")
+    ax2.set_title("hypervolume against evaluations")
+    ax2.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=3, borderaxespad=0.0)
+    return fig
+
+
 def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
     """Write ``report.md`` and one ``<front>.png`` per front for an MO output folder; return the report path
     (``figures=False``: tables only, no PNG drawn or linked)."""
@@ -126,8 +165,7 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
         lines += [f"## {fs.name}: {fs.pair[0]} vs {fs.pair[1]}", "",
                   f"Reference front: {front.F.shape[0]} points; ideal {ideal.tolist()}, nadir {nadir.tolist()}.",
                   "", "| method | runs | HV ratio | IGD+ | front size |", "|---|---|---|---|---|"]
-        fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13.5, 5), dpi=_DPI, layout="constrained")
-        ax.plot(front.F[:, 0], front.F[:, 1], "k-", lw=2, alpha=0.5, label="reference front", zorder=1)
+        finals_median, hv_runs, colors = {}, {}, {}
         for j, ms in enumerate(config.methods):
             curves, finals, sizes = [], [], []
             for run in (r for r in runs if r.front == fs and r.method == ms):
@@ -151,27 +189,12 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
             lines.append(f"| {ms.name} | {len(curves)} | {h[1]:.4f} [{h[0]:.4f}, {h[2]:.4f}] | "
                          f"{i[1]:.3g} [{i[0]:.3g}, {i[2]:.3g}] | {int(np.median(sizes))} |")
             k = int(np.argsort(HV[:, -1])[len(curves) // 2])  # the median run by final HV
-            color = f"C{j}"
-            nd = finals[k][np.argsort(finals[k][:, 0])]
-            ax.plot(nd[:, 0], nd[:, 1], "o", ms=4, color=color, label=f"{ms.name} (median run)", zorder=2)
-            med = np.median(HV, axis=0)
-            ax2.plot(ts, med, "-", color=color, label=ms.name)
-            ax2.fill_between(ts, np.percentile(HV, 25, axis=0), np.percentile(HV, 75, axis=0), color=color,
-                             alpha=0.2)
-        markers = "sDv^<>*P"
-        for (label, v), mk in zip(landmark_points(prob, fs.pair).items(), markers):
-            ax.plot(v[0], v[1], mk, ms=9, mfc="none", mec="k", mew=1.5, label=label, zorder=3)
-        ax.set_xlabel(f"{fs.pair[0]} [{prob.units.get(prob.metric_of(fs.pair[0]), '')}]")
-        ax.set_ylabel(f"{fs.pair[1]} [{prob.units.get(prob.metric_of(fs.pair[1]), '')}]")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_title(f"{fs.name}: final non-dominated sets at {config.budget} evaluations")
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
-        ax2.set_xscale("log")
-        ax2.set_xlabel("evaluations")
-        ax2.set_ylabel("HV ratio (median, IQR band)")
-        ax2.set_title("hypervolume against evaluations")
-        ax2.legend(fontsize=8)
+            finals_median[ms.name] = finals[k][np.argsort(finals[k][:, 0])]
+            hv_runs[ms.name] = HV
+            colors[ms.name] = f"C{j}"  # a method keeps its colour on every front
+        labels = tuple(f"{k} [{prob.units.get(prob.metric_of(k), '')}]" for k in fs.pair)
+        fig = front_figure(f"{fs.name}: final non-dominated sets at {config.budget} evaluations", front.F,
+                           finals_median, ts, hv_runs, landmark_points(prob, fs.pair), labels, colors)
         if figures:  # drawing (layout, savefig) is the cost; the plot calls above are cheap
             atomic_savefig(fig, out / f"{fs.name}.png", dpi=_DPI)
             lines += ["", f"![{fs.name}]({fs.name}.png)", ""]
@@ -181,5 +204,5 @@ def write_mo_report(out_dir, *, figures: bool = True) -> pathlib.Path:
     return path
 
 
-__all__ = ["HV_REFERENCE", "checkpoints", "hypervolume", "igd_plus", "indicator_curves", "landmark_points",
-           "normalise", "write_mo_report"]
+__all__ = ["HV_REFERENCE", "checkpoints", "front_figure", "hypervolume", "igd_plus", "indicator_curves",
+           "landmark_points", "normalise", "write_mo_report"]

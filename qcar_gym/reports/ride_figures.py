@@ -42,6 +42,63 @@ def _scenario_text(prob: RideProblem) -> str:
     return f"ISO 8608 class {sc.road_class}, {sc.speed:g} m/s"
 
 
+def comfort_vs_rattle_figure(prob: RideProblem, designs: dict[str, np.ndarray] | None = None, *, seed: int = 0,
+                             n_random: int = 4000):
+    """The ``ride_comfort_vs_rattle.png`` figure (not saved): ``AW_seat`` against ``3 SD_rms`` of ``n_random``
+    seeded random designs and of ``designs`` (default: the classic ones and the ``AW_seat`` optimum).
+
+    The Annex C comfort thresholds are dotted lines whose labels sit just right of the axes, beside the right
+    spine, outside the x range of every plotted point, so that no data point hides under a label."""
+    import matplotlib.pyplot as plt
+
+    designs = _designs(prob) if designs is None else designs
+    rng = np.random.default_rng(seed)
+    lo, span = prob.bounds[:, 0], np.ptp(prob.bounds, axis=1)
+    X = lo + rng.random((n_random, 4)) * span
+    m, g = prob.evaluate(X), prob.constraints(X)
+    travel = 3e3 * m["SD_rms"]  # mm
+    s_max_mm = 1e3 * prob.scenario.s_max
+    holds = g["road_holding"] <= 0
+    feas = holds & (g["rattle"] <= 0)
+    fig, ax = plt.subplots(figsize=(9, 7), dpi=_DPI)
+    ax.axvspan(0, s_max_mm, color="tab:green", alpha=0.08, label=f"rattle-feasible: 3 SD_rms ≤ s_max = {s_max_mm:g} mm")
+    ax.axvline(s_max_mm, color="tab:green", lw=1.0)
+    ax.scatter(travel[holds & ~feas], m["AW_seat"][holds & ~feas], s=4, color="tab:grey", alpha=0.5,
+               label=f"{int((holds & ~feas).sum())} random designs violating the rattle constraint only")
+    ax.scatter(travel[feas], m["AW_seat"][feas], s=6, color="tab:green", alpha=0.8,
+               label=f"{int(feas.sum())} random designs feasible (both constraints)")
+    if (~holds).any():
+        ax.scatter(travel[~holds], m["AW_seat"][~holds], s=6, color="tab:red", marker="x", alpha=0.6,
+                   label=f"{int((~holds).sum())} random designs violating road holding (DTL > 1/3)")
+    else:
+        ax.plot([], [], ls="none", label="(no random design violates road holding, DTL ≤ 1/3 for all)")
+    xs = [travel]
+    for key, x in designs.items():
+        mx = prob.evaluate(x)
+        marker = "*" if key == "optimum" else "o"
+        ax.scatter(3e3 * mx["SD_rms"], mx["AW_seat"], s=220 if key == "optimum" else 70, marker=marker,
+                   color=_COLOURS[key], edgecolor="black", zorder=5, label=_label(prob, key, x))
+        xs.append(3e3 * mx["SD_rms"])
+    xs = np.concatenate(xs)
+    ymax = float(np.percentile(m["AW_seat"], 99.5)) * 1.05
+    for lo_aw, _, name in COMFORT_RANGES[1:]:
+        if lo_aw < ymax:
+            ax.axhline(lo_aw, color="black", lw=0.6, ls=":", alpha=0.6)
+            # x in axes fraction (right of the right spine, where no point is drawn), y in data
+            ax.text(1.01, lo_aw, f"{name}\nfrom {lo_aw:g} m/s²", transform=ax.get_yaxis_transform(), fontsize=7,
+                    va="center", ha="left", zorder=6, clip_on=False,
+                    bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": "none", "alpha": 0.9})
+    ax.set_xlabel("3-sigma suspension travel 3 SD_rms [mm]")
+    ax.set_ylabel("AW_seat: Wk-weighted RMS seat acceleration [m/s²]")
+    ax.set_ylim(0, ymax)
+    ax.set_xlim(min(xs.min(), s_max_mm) * 0.9, xs.max() * 1.02)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=1, fontsize=8, framealpha=0.9)
+    ax.set_title(f"Comfort vs rattle space, {n_random} seeded random designs (seed {seed}; {_scenario_text(prob)})")
+    fig.tight_layout()
+    return fig
+
+
 def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_random: int = 4000) -> list[pathlib.Path]:
     """Write the three figures into folder ``out``; returns their paths. Random choices flow from ``seed``."""
     import matplotlib
@@ -83,45 +140,7 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     paths.append(p)
 
     # 2. Comfort vs rattle space ----------------------------------------------------------------------------
-    rng = np.random.default_rng(seed)
-    lo, span = prob.bounds[:, 0], np.ptp(prob.bounds, axis=1)
-    X = lo + rng.random((n_random, 4)) * span
-    m, g = prob.evaluate(X), prob.constraints(X)
-    travel = 3e3 * m["SD_rms"]  # mm
-    s_max_mm = 1e3 * prob.scenario.s_max
-    holds = g["road_holding"] <= 0
-    feas = holds & (g["rattle"] <= 0)
-    fig, ax = plt.subplots(figsize=(9, 7), dpi=_DPI)
-    ax.axvspan(0, s_max_mm, color="tab:green", alpha=0.08, label=f"rattle-feasible: 3 SD_rms ≤ s_max = {s_max_mm:g} mm")
-    ax.axvline(s_max_mm, color="tab:green", lw=1.0)
-    ax.scatter(travel[holds & ~feas], m["AW_seat"][holds & ~feas], s=4, color="tab:grey", alpha=0.5,
-               label=f"{int((holds & ~feas).sum())} random designs violating the rattle constraint only")
-    ax.scatter(travel[feas], m["AW_seat"][feas], s=6, color="tab:green", alpha=0.8,
-               label=f"{int(feas.sum())} random designs feasible (both constraints)")
-    if (~holds).any():
-        ax.scatter(travel[~holds], m["AW_seat"][~holds], s=6, color="tab:red", marker="x", alpha=0.6,
-                   label=f"{int((~holds).sum())} random designs violating road holding (DTL > 1/3)")
-    else:
-        ax.plot([], [], ls="none", label="(no random design violates road holding, DTL ≤ 1/3 for all)")
-    for key, x in designs.items():
-        mx = prob.evaluate(x)
-        marker = "*" if key == "optimum" else "o"
-        ax.scatter(3e3 * mx["SD_rms"], mx["AW_seat"], s=220 if key == "optimum" else 70, marker=marker,
-                   color=_COLOURS[key], edgecolor="black", zorder=5, label=_label(prob, key, x))
-    ymax = float(np.percentile(m["AW_seat"], 99.5)) * 1.05
-    for lo_aw, _, name in COMFORT_RANGES[1:]:
-        if lo_aw < ymax:
-            ax.axhline(lo_aw, color="black", lw=0.6, ls=":", alpha=0.6)
-            ax.text(travel.max() * 1.01, lo_aw, f" {name} from {lo_aw:g}", fontsize=7,
-                    va="bottom", ha="right", alpha=0.7)
-    ax.set_xlabel("3-sigma suspension travel 3 SD_rms [mm]")
-    ax.set_ylabel("AW_seat: Wk-weighted RMS seat acceleration [m/s²]")
-    ax.set_ylim(0, ymax)
-    ax.set_xlim(min(travel.min(), s_max_mm) * 0.9, travel.max() * 1.02)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=1, fontsize=8, framealpha=0.9)
-    ax.set_title(f"Comfort vs rattle space, {n_random} seeded random designs (seed {seed}; {_scenario_text(prob)})")
-    fig.tight_layout()
+    fig = comfort_vs_rattle_figure(prob, designs, seed=seed, n_random=n_random)
     p = out / "ride_comfort_vs_rattle.png"
     atomic_savefig(fig, p, dpi=_DPI)
     plt.close(fig)
@@ -152,4 +171,4 @@ def ride_figures(out, prob: RideProblem | None = None, *, seed: int = 0, n_rando
     return paths
 
 
-__all__ = ["ride_figures"]
+__all__ = ["comfort_vs_rattle_figure", "ride_figures"]

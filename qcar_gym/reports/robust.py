@@ -2,7 +2,7 @@
 
 For each statistic (mean over the driver-mass distribution, worst case over its mass grid) the robust optimum is
 solved once; it, and the nominal design (the optimum at the base problem's own driver mass), are evaluated at
-each mass of the table and set against that mass's own optimum ``f*(m)`` (:func:`qcar_gym.problems.robust.problem.
+each mass of the table and set against that mass's own optimum ``f*(m)`` (:func:`qcar_gym.problems.robust.price.
 price_of_robustness`).
 """
 
@@ -42,8 +42,15 @@ def markdown_table(p: PriceOfRobustness) -> str:
     return "\n".join(lines) + "\n"
 
 
-def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
-    """``objective`` against driver mass: each mass's optimum and the robust and nominal designs."""
+def objective_label(p: PriceOfRobustness) -> str:
+    """``"<objective> [<unit>]"``: the objective's name and its unit from the problem's metadata (``p.unit``)."""
+    return f"{p.objective} [{p.unit}]" if p.unit else f"{p.objective} (unit not declared by the problem)"
+
+
+def price_figure(p: PriceOfRobustness):
+    """The ``price.png`` figure (not saved): ``objective`` against driver mass, each mass's optimum and the robust
+    and nominal designs (left), their excess over that optimum (right); a design infeasible at a mass is crossed
+    out there, and the crosses have a legend entry."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,17 +58,29 @@ def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4), dpi=_DPI)
     ax.plot(p.masses, p.optimum, "k-o", label="own optimum f*(m)")
+    bad_label = "infeasible at this mass (violates a constraint)"
     for lab, style in zip(p.designs, ("C0-s", "C3-^", "C2--d")):
         ax.plot(p.masses, p.values[lab], style, label=_LABELS[lab])
         bx.plot(p.masses, 100 * p.excess(lab), style, label=_LABELS[lab])
-        bad = ~p.feasible[lab]
+        bad = ~np.asarray(p.feasible[lab], dtype=bool)
         if bad.any():
-            ax.plot(p.masses[bad], p.values[lab][bad], "rx", ms=10)
-    ax.set(xlabel="driver mass m [kg]", ylabel=p.objective, title="objective at each mass")
+            ax.plot(p.masses[bad], p.values[lab][bad], "rx", ms=10, mew=2, ls="none", label=bad_label, zorder=4)
+            bx.plot(p.masses[bad], 100 * p.excess(lab)[bad], "rx", ms=10, mew=2, ls="none", label=bad_label,
+                    zorder=4)
+            bad_label = "_" + bad_label  # one legend entry for all the crosses of a panel
+    ax.set(xlabel="driver mass m [kg]", ylabel=objective_label(p), title="objective at each mass")
     bx.set(xlabel="driver mass m [kg]", ylabel="excess over f*(m) [%]", title="price of robustness")
     ax.legend(fontsize=8)
     bx.legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def figure(p: PriceOfRobustness, path: pathlib.Path) -> None:
+    """Write :func:`price_figure` to ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = price_figure(p)
     atomic_savefig(fig, path, dpi=_DPI)
     plt.close(fig)
 
@@ -85,9 +104,9 @@ def write_price_of_robustness(out: str | pathlib.Path, objective: str = "AW_seat
     figure(p, paths["png"])
     dist = distribution if isinstance(distribution, MassDistribution) else MassDistribution(kind=distribution)
     atomic_write_text(paths["json"], json.dumps({
-        "objective": objective, "base": base, "base_kwargs": base_kwargs, "distribution": dist.to_dict(),
-        "nominal_mass": p.nominal_mass, "designs": {k: np.asarray(v).tolist() for k, v in p.designs.items()},
-        "rows": rows}, indent=1))
+        "objective": objective, "unit": p.unit, "base": base, "base_kwargs": base_kwargs,
+        "distribution": dist.to_dict(), "nominal_mass": p.nominal_mass,
+        "designs": {k: np.asarray(v).tolist() for k, v in p.designs.items()}, "rows": rows}, indent=1))
     return paths
 
 
@@ -122,4 +141,5 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_robust)
 
 
-__all__ = ["cmd_robust", "figure", "markdown_table", "register", "write_price_of_robustness"]
+__all__ = ["cmd_robust", "figure", "markdown_table", "objective_label", "price_figure", "register",
+           "write_price_of_robustness"]

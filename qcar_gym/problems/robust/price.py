@@ -29,6 +29,11 @@ class PriceOfRobustness:
         ``label -> (k,)``: the design's metric at each mass.
     feasible : dict
         ``label -> (k,) bool``: whether the design meets the constraints at each mass.
+    nominal_mass : float
+        The base problem's own driver mass [kg].
+    unit : str
+        Unit of ``objective``, from the base problem's :attr:`~qcar_gym.problems.base.Problem.units` (``""``
+        where it declares none).
     """
 
     objective: str
@@ -38,6 +43,7 @@ class PriceOfRobustness:
     values: dict
     feasible: dict
     nominal_mass: float
+    unit: str = ""
 
     def excess(self, label: str) -> np.ndarray:
         """Relative excess ``f(x_label; m) / f*(m) - 1`` at each mass."""
@@ -87,8 +93,9 @@ def price_of_robustness(objective: str = "AW_seat", masses=None, base: str = "ri
         values[lab] = pm[objective][0]
         g = [pm[k][0] for k in probs["mean"].constraint_names]
         feasible[lab] = np.all(np.array(g) <= 0.0, axis=0) if g else np.ones(masses.size, bool)
+    unit = nominal.units.get(nominal.metric_of(nominal.canonical(objective)), "")
     return PriceOfRobustness(objective, masses, np.array(optimum), designs, values, feasible,
-                             float(nominal.conditions["m"]))
+                             float(nominal.conditions["m"]), unit)
 
 
 __all__ = ["PriceOfRobustness", "price_of_robustness"]
