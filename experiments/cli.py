@@ -86,6 +86,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
                     from experiments.tracks.amortised.track import run_amortised
 
                     extra_failed = run_amortised(config, progress=not args.no_progress, jobs=jobs)
+                if config.control is not None:  # the [control] run, into OUT/control, with its own report
+                    extra_failed += _run_embedded_control(config.control, args, jobs)
                 from experiments.report.single import write_report
 
                 report = _report(write_report, res.out_dir, not args.no_figures, res.n_runs, res.n_failed)
@@ -94,12 +96,29 @@ def cmd_bench(args: argparse.Namespace) -> int:
         print(f"{res.n_runs} runs ({res.n_skipped} already finished, {res.n_ran} run now) in {res.wall_s:.1f} s; "
               f"{res.n_failed} failed")
         if plain is None and config.amortised:
-            print(f"amortised tracks: {len(config.amortised)}; {extra_failed} method run(s) failed")
+            print(f"amortised tracks: {len(config.amortised)}")
+        if plain is None and (config.amortised or config.control is not None):
+            print(f"amortised / control runs that failed: {extra_failed}")
         print(f"summary: {res.out_dir / 'summary.csv'}")
         print(f"report:  {report}")
         return min(res.exit_status + extra_failed, MAX_EXIT_STATUS)
 
     return run_job(job, "qcar bench", config.out)
+
+
+def _run_embedded_control(control, args, jobs: int) -> int:
+    """Run a single-objective config's ``[control]`` table (the caller holds the sweep folder's lock); the number of
+    its runs that failed."""
+    from experiments.infra.sweep import run_track
+    from experiments.report.control import write_control_report
+    from experiments.tracks.control import ControlTrack
+
+    res = run_track(ControlTrack(control), control.out, config_data=control.to_dict(),
+                    config_text="# the [control] table of ../config.toml\n", jobs=jobs, scheduler=args.scheduler,
+                    progress=not args.no_progress, locked=True)
+    write_control_report(res.out_dir, figures=not args.no_figures)
+    print(f"control runs: {res.n_runs} ({res.n_failed} failed); report: {res.out_dir / 'report.md'}")
+    return res.n_failed
 
 
 def _run_track_of(config):

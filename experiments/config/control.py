@@ -362,6 +362,33 @@ def control_config_from_dict(data: dict, *, check_agents: bool = True) -> Contro
                          eval_episodes=eval_episodes, checkpoints=checkpoints, name=name)
 
 
+#: Keys of a ``[control]`` table inside a single-objective config (the experiment's own keys come from it).
+EMBEDDED_KEYS = ("steps", "seeds", "eval_episodes", "checkpoints", "tasks", "agents")
+
+
+def embedded_control(table, *, name: str, master_seed: int, out: str, check_agents: bool = True) -> ControlConfig:
+    """The ``[control]`` table of a single-objective config (``steps``, ``seeds``, ``eval_episodes``,
+    ``checkpoints``, ``[[control.tasks]]``, ``[[control.agents]]``) as a control config run after the sweep, with
+    the sweep's master seed and its output folder's ``control/``; errors name the table."""
+    if not isinstance(table, dict):
+        raise ValueError(f"[control] must be a table, got {table!r}")
+    check_keys("[control]", table, EMBEDDED_KEYS)
+    exp = {"track": TRACK, "name": f"{name}: RL control", "master_seed": master_seed, "out": out,
+           **{k: table[k] for k in ("steps", "seeds", "eval_episodes", "checkpoints") if k in table}}
+    try:
+        return control_config_from_dict({"experiment": exp, "tasks": table.get("tasks", []),
+                                         "agents": table.get("agents", [])}, check_agents=check_agents)
+    except ValueError as exc:
+        raise ValueError(f"[control]: {exc}") from None
+
+
+def embedded_to_dict(config: ControlConfig) -> dict:
+    """The ``[control]`` table :func:`embedded_control` reads back."""
+    data = config.to_dict()
+    return {**{k: data["experiment"][k] for k in ("steps", "seeds", "eval_episodes", "checkpoints")},
+            "tasks": data["tasks"], "agents": data["agents"]}
+
+
 def needed_modules(config: ControlConfig) -> list[tuple[str, str]]:
     """``(module, what needs it)``: torch and stable-baselines3 for every run (the training env is an SB3
     ``VecEnv``), and the top-level module of each agent's ``module:Class``."""
@@ -372,6 +399,6 @@ def needed_modules(config: ControlConfig) -> list[tuple[str, str]]:
     return needs
 
 
-__all__ = ["ACTIVATIONS", "ACTION_NOISES", "ALGORITHMS", "AgentSpec", "ControlConfig", "OBJECT_KEYWORDS",
+__all__ = ["EMBEDDED_KEYS", "embedded_control", "embedded_to_dict", "ACTIVATIONS", "ACTION_NOISES", "ALGORITHMS", "AgentSpec", "ControlConfig", "OBJECT_KEYWORDS",
            "RESERVED_OPTIONS", "TRACK", "TaskSpec", "check_options", "control_config_from_dict", "is_control_config",
            "needed_modules", "resolve_algorithm", "rollout_steps"]

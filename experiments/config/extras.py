@@ -33,6 +33,8 @@ def needed_modules(config) -> list[tuple[str, str]]:
                 needs += [(mod, f"the amortised track {a.name!r}'s rl method") for mod in ("torch", "stable_baselines3")]
             elif m not in ("dataset", "dataset-idw"):
                 needs += [(mod, f"the amortised track {a.name!r}'s {m} method") for mod in get_optimizer(m).requires]
+    if config.control is not None:
+        needs += control_needs(config.control)
     return needs
 
 

@@ -30,6 +30,10 @@ output folder::
     # method = "cmaes"
     # [optimizers.options]     passed to optimizers.minimize(**options)
 
+A ``[control]`` table (``steps``, ``seeds``, ``eval_episodes``, ``checkpoints``, ``[[control.tasks]]``,
+``[[control.agents]]``, as in :mod:`experiments.config.control`) adds a run of the RL control track after the
+sweep, into its output folder's ``control/``.
+
 A ``[problems.overrides]`` table is merged into the problem's keywords (the Params fields of the quarter-car
 problems, as earlier configs wrote them). Unknown keys, bad types and values raise ``ValueError`` naming them, when
 the config is loaded (each problem is built, each optimiser's options checked, every needed extra looked for).
@@ -46,6 +50,7 @@ from importlib import resources
 from typing import Any
 
 from experiments.config.amortised import AmortisedSpec, parse_amortised
+from experiments.config.control import embedded_control, embedded_to_dict
 from experiments.config.common import NO_ENTRIES, Table, check_keys, check_label, freeze, positive_int, read_toml, thaw
 from experiments.config.optimizer import OptimizerSpec, check_optimizer, parse_optimizer
 from experiments.infra.labels import as_label
@@ -54,7 +59,7 @@ from experiments.infra.labels import as_label
 DEFAULT_CONFIG = "default.toml"
 _EXPERIMENT_KEYS = ("budget", "seeds", "master_seed", "out", "name", "track")
 _SPEC_KEYS = ("name", "problem", "objective", "overrides")
-_TOP_KEYS = ("experiment", "problems", "optimizers", "amortised")
+_TOP_KEYS = ("experiment", "problems", "optimizers", "amortised", "control")
 #: The problem a ``[[problems]]`` table without ``problem =`` names.
 DEFAULT_PROBLEM = "paper"
 
@@ -102,8 +107,9 @@ class ProblemSpec:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    """A whole sweep: every problem x optimiser x seed index, each run with ``budget`` evaluations, and the
-    ``[[amortised]]`` tracks."""
+    """A whole sweep: every problem x optimiser x seed index, each run with ``budget`` evaluations, the
+    ``[[amortised]]`` tracks and an optional ``[control]`` run of the RL control track (its ``out`` is the sweep's
+    ``control/``)."""
 
     problems: tuple[ProblemSpec, ...]
     optimizers: tuple[OptimizerSpec, ...]
@@ -113,6 +119,7 @@ class ExperimentConfig:
     out: str = "results/bench"
     name: str = "qcar-gym benchmark"
     amortised: tuple[AmortisedSpec, ...] = ()
+    control: Any = None  # experiments.config.control.ControlConfig or None
 
     def __post_init__(self) -> None:
         positive_int("experiment.budget", self.budget)
@@ -138,7 +145,8 @@ class ExperimentConfig:
                                "master_seed": self.master_seed, "out": self.out},
                 "problems": [p.to_dict() for p in self.problems],
                 "optimizers": [o.to_dict() for o in self.optimizers],
-                **({"amortised": [a.to_dict() for a in self.amortised]} if self.amortised else {})}
+                **({"amortised": [a.to_dict() for a in self.amortised]} if self.amortised else {}),
+                **({"control": embedded_to_dict(self.control)} if self.control is not None else {})}
 
     def replace(self, **changes) -> "ExperimentConfig":
         """A validated copy with some fields replaced."""
@@ -197,6 +205,13 @@ def config_from_dict(data: dict, *, check_methods: bool = True) -> ExperimentCon
     if not isinstance(name, str):
         raise ValueError(f"experiment.name must be a string, got {name!r}")
     problems = tuple(parse_problem(i, t) for i, t in enumerate(lists["problems"]))
+    out = exp.get("out", ExperimentConfig.out)
+    control = None
+    if "control" in data:
+        master = exp.get("master_seed", ExperimentConfig.master_seed)
+        control = embedded_control(data["control"], name=name, master_seed=master,
+                                   out=str(pathlib.PurePath(out if isinstance(out, str) and out else ".") / "control"),
+                                   check_agents=check_methods)
     optimizer_specs = tuple(parse_optimizer(i, t, check_methods) for i, t in enumerate(lists["optimizers"]))
     if check_methods:
         check_constraint_use(problems, optimizer_specs)
@@ -204,8 +219,8 @@ def config_from_dict(data: dict, *, check_methods: bool = True) -> ExperimentCon
         problems=problems,
         optimizers=optimizer_specs,
         budget=exp.get("budget", ExperimentConfig.budget), seeds=exp.get("seeds", ExperimentConfig.seeds),
-        master_seed=exp.get("master_seed", ExperimentConfig.master_seed), out=exp.get("out", ExperimentConfig.out),
-        name=name,
+        master_seed=exp.get("master_seed", ExperimentConfig.master_seed), out=out,
+        name=name, control=control,
         amortised=tuple(parse_amortised(i, t, check_methods) for i, t in enumerate(lists["amortised"])))
 
 
@@ -292,11 +307,12 @@ def with_overrides(config: ExperimentConfig, *, optimizers: list[str] | None = N
     but a method (:func:`optimizers.get_optimizer` resolves it) is added with default options, labelled with its
     label characters (``nevergrad:NGOpt`` -> ``nevergrad-NGOpt``). ``objectives`` keeps the problems of those
     objectives (an objective with no problem in the config gets a default one). Either one narrows the sweep to
-    those problems and optimisers: the ``[[amortised]]`` tracks are left out.
+    those problems and optimisers: the ``[[amortised]]`` tracks and the ``[control]`` run are left out.
     """
     changes: dict[str, Any] = {}
     if optimizers is not None or objectives is not None:
         changes["amortised"] = ()
+        changes["control"] = None
     if optimizers is not None:
         by_name = {o.name: o for o in config.optimizers}
         chosen = []
@@ -323,6 +339,8 @@ def with_overrides(config: ExperimentConfig, *, optimizers: list[str] | None = N
         changes["budget"] = positive_int("--budget", budget)
     if out is not None:
         changes["out"] = out
+        if config.control is not None and "control" not in changes:
+            changes["control"] = config.control.replace(out=str(pathlib.PurePath(out) / "control"))
     return config.replace(**changes)
 
 

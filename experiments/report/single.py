@@ -187,6 +187,12 @@ def write_report(out_dir: str | pathlib.Path, *, figures: bool = True) -> pathli
         from experiments.report.amortised import amortised_section
 
         lines += amortised_section(config, out_dir, figures=figures)
+    if config.control is not None:
+        tasks = ", ".join(t.name for t in config.control.tasks)
+        agents = ", ".join(a.name for a in config.control.agents)
+        lines += ["## RL control", "",
+                  f"The config's `[control]` run (tasks {tasks}; agents {agents}; {config.control.seeds} seeds, "
+                  f"{config.control.steps} training env-steps): [control/report.md](control/report.md).", ""]
     if failed:
         lines += ["## Failed runs", "",
                   markdown_table(["problem", "optimizer", "seed", "error"],

@@ -317,3 +317,31 @@ def test_the_packaged_default_config_loads():
     config = control_config_from_dict(tomllib.loads(path.read_text()))
     assert {t.make_setup().actuator for t in config.tasks} == {"suspension", "semi-active"}
     assert [a.algorithm for a in config.agents] == ["ppo", "sac", "td3"] and config.seeds == 3
+
+
+def test_a_single_objective_config_runs_its_control_table_after_the_sweep(tmp_path):
+    """``[control]`` in a bench config: the sweep, then the control track into OUT/control with its own report,
+    linked from the sweep's; the resolved config reads back with the table; --optimizers leaves it out."""
+    from experiments.config import config_from_dict, read_saved_config
+
+    out = tmp_path / "bench"
+    cfg = tmp_path / "bench.toml"
+    cfg.write_text(f'[experiment]\nbudget = 10\nseeds = 1\nout = "{out.as_posix()}"\n'
+                   '[[problems]]\nobjective = "HA"\n[[optimizers]]\nname = "random"\n'
+                   '[control]\nsteps = 200\nseeds = 1\neval_episodes = 4\ncheckpoints = 1\n'
+                   f'[[control.tasks]]\nname = "susp"\nT = 100\n'
+                   f'[[control.agents]]\nname = "lqr"\nalgorithm = "{AGENTS}:LQRAgent"\n')
+    assert main(["bench", "--config", str(cfg), "--jobs", "1", "--no-progress", "--no-figures"]) == 0
+    rows = _rows(out / "control")
+    assert set(rows) == {("lqr", 0)} and int(rows[("lqr", 0)]["steps"]) == 200
+    assert "[control/report.md](control/report.md)" in (out / "report.md").read_text()
+    assert (out / "control" / "report.md").is_file()
+    saved = read_saved_config(out)
+    assert saved.control is not None and saved.control.out == (out / "control").as_posix()
+    assert [a.name for a in saved.control.agents] == ["lqr"] and saved.control.master_seed == saved.master_seed
+    base = {"experiment": {"budget": 10, "seeds": 1}, "problems": [{"objective": "HA"}],
+            "optimizers": [{"name": "random"}]}
+    with pytest.raises(ValueError, match=r"\[control\]: .*steps"):
+        config_from_dict({**base, "control": {"steps": 0, "tasks": [], "agents": []}})
+    with pytest.raises(ValueError, match=r"\['stepz'\] in \[control\]"):
+        config_from_dict({**base, "control": {"stepz": 10}})
