@@ -88,7 +88,7 @@ def _wk_kernel(lam: np.ndarray) -> np.ndarray:
 def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None
                      ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Variances at unit road-velocity density (``q = 1``) by the modal closed form and each design's worst
-    eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``)."""
+    eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``), for one chunk of designs."""
     md = modes(params, X, m)
     lam, v = md.lam, md.v  # (n, 8), (n, 8, 4)
     g = params.k_y * v[..., IU] / (lam * md.den)  # modal weights of B = [-1, 0]
@@ -108,9 +108,10 @@ def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None
     # Filter blocks: with D_kl = gamma_k conj(gamma_l) / (p_k + conj(p_l)) (Hermitian, fixed) the weighted
     # variance gamma^T E[xi xi^H] conj(gamma) collapses to 2 Re sum_i conj(m_i) rho_i F(lam_i), m = rho^T S,
     # F(lam) = sum_k c_k / (conj(p_k) + lam), c_k = (beta^T D)_k conj(beta_k): all denominators sums of poles.
+    F = _wk_kernel(lam)
     for key, rho in (("AW_seat", rho_seat), ("AW_head", rho_head)):
-        m = np.einsum("ni,nij->nj", rho, S)
-        out[key] = 2.0 * np.einsum("nj,nj,nj->n", np.conj(m), rho, _wk_kernel(lam)).real
+        mS = np.einsum("ni,nij->nj", rho, S)
+        out[key] = 2.0 * np.einsum("nj,nj,nj->n", np.conj(mS), rho, F).real
     return out, md.cond.max(axis=1)
 
 
@@ -174,12 +175,27 @@ def lyapunov_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray | N
     return _finish(params, _lyapunov_variances(params, X, q, m), m)
 
 
+#: Designs per modal decomposition of a large batch (one call of ``modes`` per chunk: a solver's grid of up to
+#: 9^4 designs is one chunk).
+CHUNK = 8192
+
+
 def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Variances ``AW_seat, AW_head, HA, SMA, SD, TD`` (each (n,)) of validated designs ``X`` (n, 4) at unit
     road-velocity density ``q = 1`` m^2/s. Every variance is linear in ``q``: the road (class and speed) scales
     them, the design and the driver mass ``m`` ((n,) or ``None``) shape them. Ill-conditioned designs
-    (``cond > COND_LIMIT``) come from the Lyapunov solver (:func:`lyapunov_metrics`)."""
-    var, cond = _modal_variances(params, X, m)
+    (``cond > COND_LIMIT``) come from the Lyapunov solver (:func:`lyapunov_metrics`). Large batches go in chunks
+    of :data:`CHUNK` designs."""
+    X = np.asarray(X, dtype=float)
+    n = X.shape[0]
+    if n <= CHUNK:
+        var, cond = _modal_variances(params, X, m)
+    else:
+        var, cond = {}, np.empty(n)
+        for i in range(0, n, CHUNK):
+            part, cond[i : i + CHUNK] = _modal_variances(params, X[i : i + CHUNK], None if m is None else m[i : i + CHUNK])
+            for k, v in part.items():
+                var.setdefault(k, np.empty(n))[i : i + CHUNK] = v
     bad = ~(cond <= COND_LIMIT)
     if bad.any():
         fix = _lyapunov_variances(params, X[bad], 1.0, None if m is None else m[bad])

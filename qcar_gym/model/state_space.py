@@ -6,6 +6,8 @@ State ``x = (z_t, z_p, z_s, z_u, z_t', z_p', z_s', z_u')`` [m, m/s], input ``u =
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from qcar_gym.model.params import DESIGN_NAMES, Params
@@ -69,6 +71,37 @@ def mass_vector(params: Params, m: np.ndarray | None = None) -> np.ndarray:
     return M
 
 
+@functools.lru_cache(maxsize=64)
+def _chain_map(params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """``(L, b)`` with ``X @ L + b`` the rows ``(n, 32)`` of :func:`chain_matrices` (row ``i`` of ``K`` then of
+    ``C``, for ``i = 0..3``): every entry is a constant of ``params`` plus design variables with coefficients 0 or
+    +-1, so the one product rounds exactly as adding the links one by one."""
+    L = np.zeros((4, 4, 2, 4))  # design variable, row i, matrix (K, C), column j
+    b = np.zeros((4, 2, 4))
+    links = [(IT, IP, params.k_t, params.c_t, None), (IP, IS, None, None, (0, 1)), (IS, IU, None, None, (2, 3))]
+    for i, j, k, c, var in links:
+        for r, q, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+            if var is None:
+                b[r, 0, q] += sign * k
+                b[r, 1, q] += sign * c
+            else:
+                L[var[0], r, 0, q] += sign
+                L[var[1], r, 1, q] += sign
+    b[IU, 0, IU] += params.k_y  # the tyre spring (no tyre damping)
+    L, b = L.reshape(4, 32), b.reshape(32)
+    L.setflags(write=False)
+    b.setflags(write=False)
+    return L, b
+
+
+def chain_matrices(params: Params, X: np.ndarray) -> np.ndarray:
+    """Stiffness and damping matrices of designs ``X`` ``(n, 4)`` side by side: ``(n, 4, 2, 4)``, ``[:, :, 0]``
+    is ``K`` and ``[:, :, 1]`` is ``C`` (each ``(n, 4, 4)``, symmetric tridiagonal: a chain of links thorax-pelvis,
+    pelvis-sprung (cushion), sprung-unsprung (suspension), unsprung-road (tyre spring))."""
+    L, b = _chain_map(params)
+    return (np.asarray(X, dtype=float) @ L + b).reshape(-1, 4, 2, 4)
+
+
 def mass_stiffness_damping(params: Params, X: np.ndarray, m: np.ndarray | None = None
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mass vector and stiffness / damping matrices ``(n, 4, 4)`` for designs ``X`` ``(n, 4)``.
@@ -76,26 +109,21 @@ def mass_stiffness_damping(params: Params, X: np.ndarray, m: np.ndarray | None =
     The masses are ``(4,)`` from ``params``, or ``(n, 4)`` when ``m`` gives each row's driver mass ``(n,)`` [kg]
     (:func:`mass_vector`); every consumer broadcasts either shape.
     """
-    X = np.asarray(X, dtype=float)
-    n = X.shape[0]
-    k_c, c_c, k_s, c_s = X.T
-    M = mass_vector(params, m)
+    KC = chain_matrices(params, X)
+    return mass_vector(params, m), np.ascontiguousarray(KC[:, :, 0]), np.ascontiguousarray(KC[:, :, 1])
 
-    def chain(top: float, cushion: np.ndarray, susp: np.ndarray, tyre: float) -> np.ndarray:
-        # Springs/dampers in series: thorax-pelvis, pelvis-sprung, sprung-unsprung, unsprung-road.
-        out = np.zeros((n, 4, 4))
-        links = [(IT, IP, np.full(n, top)), (IP, IS, cushion), (IS, IU, susp)]
-        for i, j, k in links:
-            out[:, i, i] += k
-            out[:, j, j] += k
-            out[:, i, j] -= k
-            out[:, j, i] -= k
-        out[:, IU, IU] += tyre
-        return out
 
-    K = chain(params.k_t, k_c, k_s, params.k_y)
-    C = chain(params.c_t, c_c, c_s, 0.0)
-    return M, K, C
+_TOP = np.hstack([np.zeros((4, 4)), np.eye(4)])  # the upper half of A: z' = w
+
+
+def chain_state_matrix(M: np.ndarray, KC: np.ndarray) -> np.ndarray:
+    """:func:`first_order_matrix` from masses ``(4,)`` or ``(n, 4)`` and :func:`chain_matrices` ``KC``
+    ``(n, 4, 2, 4)`` (the same numbers, fewer operations)."""
+    n = KC.shape[0]
+    A = np.empty((n, N_STATE, N_STATE))
+    A[:, :4] = _TOP
+    np.divide(np.negative(KC.reshape(n, 4, 8)), M[..., :, None], out=A[:, 4:])
+    return A
 
 
 def state_space(params: Params, X, m: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:

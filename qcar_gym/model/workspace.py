@@ -1,0 +1,32 @@
+"""Scratch arrays reused from chunk to chunk of one batched evaluation.
+
+A large batch is evaluated in chunks; were every chunk to allocate its multi-megabyte temporaries afresh, the C
+library would hand them back to the operating system at each chunk's end and fault them in again at the next
+(page faults, zeroed pages: system time). A :class:`Workspace` keeps one flat buffer per name for the whole
+call instead: the first chunk allocates it, the next ones write into the same memory.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class Workspace:
+    """Named scratch arrays of one call (not shared between threads: make one per call)."""
+
+    def __init__(self) -> None:
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, ...], dtype=float) -> np.ndarray:
+        """An uninitialised C-contiguous array of ``shape`` and ``dtype`` backed by buffer ``name`` (grown when
+        too small; its contents are whatever the last user left)."""
+        size = math.prod(shape)
+        buf = self._buffers.get(name)
+        if buf is None or buf.dtype != dtype or buf.size < size:
+            buf = self._buffers[name] = np.empty(size, dtype=dtype)
+        return buf[:size].reshape(shape)
+
+
+__all__ = ["Workspace"]
