@@ -131,13 +131,15 @@ def test_step_metrics_are_bit_identical_alone_and_in_any_batch():
 
 
 @pytest.mark.parametrize("road", ["bump", "iso"])
-def test_road_metrics_are_bit_identical_alone_and_in_any_batch(road):
+def test_road_metrics_alone_and_in_any_batch_agree_to_rounding(road):
+    """Each design's road metrics go through BLAS products whose kernels depend on how many modes its chunk pads
+    to (the largest number of upper modes in the chunk), so they may differ in the last bits (not beyond)."""
     p = make_params(T=1.0)
     z_r = _roads(p)[road]
     X = _designs(150, 41)
     for size, ref, got in _alone_and_in_batches(lambda rows: road_metrics(p, X[rows], z_r), len(X), (3, 13, 129, 150)):
         for k in METRICS:
-            np.testing.assert_array_equal(got[k], ref[k], err_msg=f"{k} at batch {size}")
+            np.testing.assert_allclose(got[k], ref[k], rtol=1e-14, atol=0, err_msg=f"{k} at batch {size}")
 
 
 def test_stationary_variances_are_bit_identical_alone_and_in_any_batch():

@@ -18,23 +18,26 @@ from __future__ import annotations
 import numpy as np
 
 from qcar_gym.model.modes import upper_modes
+from qcar_gym.model.workspace import FRESH, Workspace
 
 #: Samples per block (powers ``mu^j``, ``j < SUB``) and blocks per chunk.
 SUB, SUBS = 16, 8
 CHUNK_SAMPLES = SUB * SUBS
+_FEW, _FIRST = 8, 4  # batches up to _FEW designs evaluate _FIRST chunks at once first (most stop within them)
 _MARGIN = 1e-10  # relative margin of the envelope over the rounding of the samples
 
 
-def sampled_peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> np.ndarray:
+def sampled_peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int, ws: Workspace = FRESH
+                 ) -> np.ndarray:
     """``max_k |Re sum_i r_i exp(lam_i k dt)|`` over ``k < n_samples`` for ``r``, ``lam`` ``(n, 8)`` complex
-    (modes decaying, ``Re lam < 0``); returns ``(n,)``."""
+    (modes decaying, ``Re lam < 0``); returns ``(n,)``. ``ws``: scratch arrays reused across calls."""
     order, weight = upper_modes(lam)
     n, m = order.shape
     ix = np.arange(n)[:, None]
-    W = np.empty((n, SUBS, m), dtype=complex)  # block weights of the first chunk
+    W = ws.get("peak.W", (n, SUBS, m), complex)  # block weights of the first chunk
     np.multiply(r[ix, order], weight, out=W[:, 0])
     step = np.exp(lam[ix, order] * dt)
-    P = np.empty((n, m, SUB), dtype=complex)  # mu^j, j < SUB, by doubling
+    P = ws.get("peak.P", (n, m, SUB), complex)  # mu^j, j < SUB, by doubling
     P[..., 0] = 1.0
     filled = 1
     while filled < SUB:
@@ -46,25 +49,34 @@ def sampled_peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int) -> n
         W[:, filled : 2 * filled] = W[:, :filled] * step[:, None, :]
         filled *= 2
         step = step * step
-    # step is mu^CHUNK_SAMPLES; Re(W P) = [Re W, Im W] . [Re P, -Im P]
-    Pr = np.concatenate([P.real, np.negative(P.imag)], axis=1)  # (n, 2m, SUB)
+    # step is mu^CHUNK_SAMPLES: chunk c's block weights are chunk c-1's times step (whether chunks are
+    # evaluated one by one or several at once: the same numbers); Re(W P) = [Re W, Im W] . [Re P, -Im P]
+    if n <= _FEW and n_samples > CHUNK_SAMPLES:
+        first = min(_FIRST, -(-n_samples // CHUNK_SAMPLES))
+        Wf = np.empty((n, first * SUBS, m), dtype=complex)
+        Wf[:, :SUBS] = W
+        for c in range(1, first):
+            np.multiply(Wf[:, (c - 1) * SUBS : c * SUBS], step[:, None, :], out=Wf[:, c * SUBS : (c + 1) * SUBS])
+        W = Wf
+    Pr = np.concatenate([P.real, np.negative(P.imag)], axis=1, out=ws.get("peak.Pr", (n, 2 * m, SUB)))
     peak = np.zeros(n)
     rows = None  # every design
     k0 = 0
     while True:
         y = np.einsum("nbk,nkj->nbj", np.concatenate([W.real, W.imag], axis=2), Pr)
-        y = y.reshape(y.shape[0], CHUNK_SAMPLES)
-        if k0 + CHUNK_SAMPLES > n_samples:
+        span = y.shape[1] * SUB
+        y = y.reshape(y.shape[0], span)
+        if k0 + span > n_samples:
             y = y[:, : n_samples - k0]
         top = np.abs(y).max(axis=1)
         if rows is None:
             np.maximum(peak, top, out=peak)
         else:
             peak[rows] = np.maximum(peak[rows], top)
-        k0 += CHUNK_SAMPLES
+        k0 += span
         if k0 >= n_samples:
             return peak
-        W = W * step[:, None, :]  # the next chunk's block weights
+        W = W[:, -SUBS:] * step[:, None, :]  # the next chunk's block weights
         # every later sample is below sum_i |W_0,i| (the next chunk's first weights; |mu| < 1)
         going = np.abs(W[:, 0]).sum(axis=1) * (1.0 + _MARGIN) > (peak if rows is None else peak[rows])
         if not going.all():

@@ -34,6 +34,7 @@ from qcar_gym.model.params import Params
 from qcar_gym.model.roads import StepRoad
 from qcar_gym.model.simulate import simulate
 from qcar_gym.model.state_space import IS, IT, IU
+from qcar_gym.model.workspace import FRESH, Workspace
 
 #: Designs per chunk of a large batch (the (designs, 4, 8, 8) quadratic forms stay about 1 MB).
 CHUNK = 256
@@ -56,16 +57,10 @@ _HALF_W = _QUAD_W[_HALF_I] * np.array([f for _, f in _HALF])
 _SWAP = np.array([1, 0, 3, 2])  # (re, im) of two complex numbers -> (im, re)
 
 
-def _exp_integral(S: np.ndarray, expST: np.ndarray, T: float, slow_floor: float) -> np.ndarray:
-    """``int_0^T exp(S t) dt = (exp(S T) - 1) / S`` given ``exp(S T)``; expm1 where ``|S T|`` is small.
-
-    ``slow_floor``: a lower bound of ``|S|`` over the array (the sum of its terms' ``|Re lam|``): when
-    ``slow_floor T`` clears 1 no element is small and the test is skipped (the same numbers)."""
-    return _exp_integral_of(expST - 1.0, S, T, slow_floor)
-
-
 def _exp_integral_of(em1: np.ndarray, S: np.ndarray, T: float, slow_floor: float) -> np.ndarray:
-    """:func:`_exp_integral` given ``exp(S T) - 1`` (``em1``, overwritten)."""
+    """``int_0^T exp(S t) dt = (exp(S T) - 1) / S`` given ``exp(S T) - 1`` (``em1``, overwritten with the result);
+    expm1 where ``|S T|`` is small. ``slow_floor``: a lower bound of ``|S|`` over the array (the sum of its terms'
+    ``|Re lam|``): when ``slow_floor T`` clears 1 no element is small and the test is skipped (the same numbers)."""
     em1 /= S
     if slow_floor * T < 1.0 + 1e-9:
         small = np.abs(S) * T < 1.0
@@ -77,25 +72,26 @@ def _exp_integral_of(em1: np.ndarray, S: np.ndarray, T: float, slow_floor: float
     return em1
 
 
-def _expm1_complex(z: np.ndarray) -> np.ndarray:
-    """``exp(z) - 1`` for complex ``z`` in real arithmetic, accurate for small ``|z|``."""
+def _expm1_complex(z: np.ndarray, out: np.ndarray | None = None, ws: Workspace = FRESH) -> np.ndarray:
+    """``exp(z) - 1`` for complex ``z`` in real arithmetic, accurate for small ``|z|`` (into ``out``)."""
     a, b = z.real, z.imag
-    em1 = np.expm1(a)
-    sin_half = np.sin(0.5 * b)
-    out = np.empty(z.shape, dtype=complex)
-    re = np.multiply(em1, np.cos(b), out=out.real)
-    sin_half *= 2.0 * sin_half
+    em1 = np.expm1(a, out=ws.get("expm1.a", z.shape))
+    sin_half = np.sin(np.multiply(b, 0.5, out=ws.get("expm1.b", z.shape)), out=ws.get("expm1.b", z.shape))
+    out = np.empty(z.shape, dtype=complex) if out is None else out
+    t = np.cos(b, out=ws.get("expm1.c", z.shape))
+    re = np.multiply(em1, t, out=out.real)
+    sin_half *= np.multiply(sin_half, 2.0, out=t)
     re -= sin_half
     em1 += 1.0
-    np.multiply(em1, np.sin(b), out=out.imag)
+    np.multiply(em1, np.sin(b, out=t), out=out.imag)
     return out
 
 
-def _sum_exp(S: np.ndarray, expSK: np.ndarray, dt: float, n_samples: int, slow_floor: float) -> np.ndarray:
-    """``sum_{k=0}^{K-1} exp(S k dt) = (exp(S K dt) - 1) / (exp(S dt) - 1)`` given ``exp(S K dt)``
-    (``slow_floor`` a lower bound of ``|Re S|``, as :func:`_exp_integral`)."""
-    den = _expm1_complex(S * dt)
-    num = expSK - 1.0
+def _sum_exp(S: np.ndarray, num: np.ndarray, dt: float, n_samples: int, slow_floor: float,
+             out: np.ndarray, ws: Workspace = FRESH) -> np.ndarray:
+    """``sum_{k=0}^{K-1} exp(S k dt) = (exp(S K dt) - 1) / (exp(S dt) - 1)`` given ``exp(S K dt) - 1`` (``num``,
+    overwritten), into ``out`` (``slow_floor`` a lower bound of ``|Re S|``, as :func:`_exp_integral_of`)."""
+    den = _expm1_complex(np.multiply(S, dt, out=out), out=ws.get("sum_exp.den", S.shape, complex), ws=ws)
     if slow_floor * dt * n_samples < 1.0 + 1e-9:
         small = np.abs(S) * dt * n_samples < 1.0
         if small.any():
@@ -103,9 +99,9 @@ def _sum_exp(S: np.ndarray, expSK: np.ndarray, dt: float, n_samples: int, slow_f
     # |exp(S dt) - 1| >= 1 - exp(Re S dt): no denominator can vanish when the modes decay
     if -np.expm1(-slow_floor * dt) < 1e-290:
         tiny = np.abs(den) < 1e-300
-        return np.where(tiny, float(n_samples), num / np.where(tiny, 1.0, den))
-    num /= den
-    return num
+        out[...] = np.where(tiny, float(n_samples), num / np.where(tiny, 1.0, den))
+        return out
+    return np.divide(num, den, out=out)
 
 
 def _row_sums(terms: np.ndarray, axes: int) -> np.ndarray:
@@ -127,11 +123,12 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.nd
     """
     X = np.atleast_2d(X)
     n = X.shape[0]
-    if n <= CHUNK:  # one chunk (the reference solver's small batches): nothing to join
-        return _step_metrics_chunk(params, X, h, m, vdv)
+    if n <= CHUNK:  # one chunk (the reference solver's small batches): nothing to join or to keep
+        return _step_metrics_chunk(params, X, h, m, vdv, FRESH)
+    ws = Workspace()  # the chunks' arrays, reused from chunk to chunk
     out = None
     for i in range(0, n, CHUNK):
-        part = _step_metrics_chunk(params, X[i : i + CHUNK], h, None if m is None else m[i : i + CHUNK], vdv)
+        part = _step_metrics_chunk(params, X[i : i + CHUNK], h, None if m is None else m[i : i + CHUNK], vdv, ws)
         if out is None:
             out = {key: np.empty(n) for key in part}
         for key, value in part.items():
@@ -139,54 +136,58 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.nd
     return out
 
 
-def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.ndarray | None, vdv: bool = True
-                        ) -> dict[str, np.ndarray]:
+def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.ndarray | None, vdv: bool,
+                        ws: Workspace) -> dict[str, np.ndarray]:
     h = params.h if h is None else float(h)
     T, dt = params.T, params.dt
-    md = modes(params, X, m)
+    md = modes(params, X, m, ws=ws)
     lam, v, cond = md.lam, md.v, md.cond
     n = lam.shape[0]
     slow = float(-lam.real.max())  # the slowest decay rate of the chunk: |Re lam| >= slow for every mode
+    c8, r8 = ws.get("step.c8", (n, 8), complex), ws.get("step.r8", (n, 8))
     # Step at t = 0 from rest: the deviation from the new equilibrium starts at z0 = -h (1,1,1,1), z0' = 0,
     # whose amplitude on mode i is y^T x0 / den = -(K v)^T z0 / lam / den; K 1 = (0,0,0,k_y) (only the tyre
     # is grounded), so it is h k_y v_u / (lam den).
     # complex products through cmul (real arithmetic): batch-independent to the last bit, see modes.cmul
-    alpha = h * params.k_y * v[..., IU] / cmul(lam, md.den)
-    acc = cmul(cmul(alpha, lam), lam)
+    alpha = np.multiply(v[..., IU], h * params.k_y, out=ws.get("step.alpha", (n, 8), complex))
+    alpha /= cmul(lam, md.den, out=c8, tmp=r8)
+    acc = cmul(cmul(alpha, lam, out=c8, tmp=r8), lam, out=ws.get("step.acc", (n, 8), complex), tmp=r8)
     # modal coefficients of each output, y(t) = sum_i r_i exp(lam_i t): a_t, z_s - z_u, z_u - z_r, a_s
-    coef = np.empty((n, 4, 8), dtype=complex)
+    coef = ws.get("step.coef", (n, 4, 8), complex)
     coef[:, 0], coef[:, 3] = acc, acc
     coef[:, 1], coef[:, 2] = alpha, alpha
-    shape = np.empty((n, 4, 8), dtype=complex)
+    shape = ws.get("step.shape", (n, 4, 8), complex)
     shape[:, 0], shape[:, 3], shape[:, 2] = v[..., IT], v[..., IS], v[..., IU]
     np.subtract(v[..., IS], v[..., IU], out=shape[:, 1])
-    r = cmul(coef, shape)  # (n, 4, 8): r_at, r_sd, r_td, r_as
+    r = cmul(coef, shape, out=ws.get("step.r", (n, 4, 8), complex), tmp=ws.get("step.r48", (n, 4, 8)))
     r_at = r[:, 0]
-    eT = np.exp(lam * T)
-    S2 = lam[:, :, None] + lam[:, None, :]
-    mu = np.exp(lam * dt)
-    eT2 = cmul(eT[:, :, None], eT[:, None, :])
+    eT = np.exp(np.multiply(lam, T, out=ws.get("step.eT", (n, 8), complex)), out=ws.get("step.eT", (n, 8), complex))
+    mu = np.exp(np.multiply(lam, dt, out=c8), out=c8)
+    S2 = np.add(lam[:, :, None], lam[:, None, :], out=ws.get("step.S2", (n, 8, 8), complex))
+    r88 = ws.get("step.r88", (n, 8, 8))
+    eT2 = cmul(eT[:, :, None], eT[:, None, :], out=ws.get("step.eT2", (n, 8, 8), complex), tmp=r88)
     n_samples = params.n_steps + 1
     # int_0^T y^2 for the four outputs and sum_k a_t(t_k)^2 (samples to t = T: K = n_steps + 1 terms, and
     # exp(S K dt) = exp(S T) mu_i mu_j): Re sum_ij r_i r_j kernel_ij, in real arithmetic, row by row
-    kernels = np.empty((n, 2, 8, 8), dtype=complex)
-    kernels[:, 0] = _exp_integral(S2, eT2, T, 2.0 * slow)
-    eSK = cmul(cmul(eT2, mu[:, :, None]), mu[:, None, :])
-    kernels[:, 1] = _sum_exp(S2, eSK, dt, n_samples, 2.0 * slow)
-    rr = cmul(r[:, :, :, None], r[:, :, None, :])  # (n, 4, 8, 8)
-    terms = np.empty((n, 5, 8, 8))
-    quad = terms[:, :4]
-    np.multiply(rr.real, kernels[:, :1].real, out=quad)
-    quad -= rr.imag * kernels[:, :1].imag
-    ms = terms[:, 4]
-    np.multiply(rr[:, 0].real, kernels[:, 1].real, out=ms)
-    ms -= rr[:, 0].imag * kernels[:, 1].imag
+    kernels = ws.get("step.kernels", (n, 2, 8, 8), complex)
+    _exp_integral_of(np.subtract(eT2, 1.0, out=kernels[:, 0]), S2, T, 2.0 * slow)
+    c88 = ws.get("step.c88", (n, 8, 8), complex)
+    eSK = cmul(cmul(eT2, mu[:, :, None], out=c88, tmp=r88), mu[:, None, :], out=eT2, tmp=r88)
+    eSK -= 1.0
+    _sum_exp(S2, eSK, dt, n_samples, 2.0 * slow, kernels[:, 1], ws)
+    r4 = ws.get("step.r4888", (n, 4, 8, 8))
+    rr = cmul(r[:, :, :, None], r[:, :, None, :], out=ws.get("step.rr", (n, 4, 8, 8), complex), tmp=r4)
+    terms = ws.get("step.terms", (n, 5, 8, 8))
+    quad = np.multiply(rr.real, kernels[:, :1].real, out=terms[:, :4])
+    quad -= np.multiply(rr.imag, kernels[:, :1].imag, out=r4)
+    ms = np.multiply(rr[:, 0].real, kernels[:, 1].real, out=terms[:, 4])
+    ms -= np.multiply(rr[:, 0].imag, kernels[:, 1].imag, out=r88)
     sums = _row_sums(terms, 2)  # (n, 5)
     out = {"HA": 0.5 * sums[:, 0], "SD": 0.5 * sums[:, 1], "TD": 0.5 * sums[:, 2], "SMA": 0.5 * sums[:, 3]}
-    peak = sampled_peak(r_at, lam, dt, n_samples)
+    peak = sampled_peak(r_at, lam, dt, n_samples, ws)
     out["CF"] = peak / np.sqrt(sums[:, 4] / n_samples)
     if vdv:
-        out["VDV"] = _vdv(r_at, lam, eT, T, slow)
+        out["VDV"] = _vdv(r_at, lam, eT, T, slow, ws)
     bad = np.flatnonzero(~(cond.max(axis=1) < _modes_module.COND_LIMIT))
     if bad.size:
         row_m = () if m is None else (m[bad],)  # per-row driver masses, when given
@@ -197,18 +198,21 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.nd
     return {key: out[key] for key in METRICS if key in out}
 
 
-def _vdv(r_at: np.ndarray, lam: np.ndarray, eT: np.ndarray, T: float, slow: float) -> np.ndarray:
+def _vdv(r_at: np.ndarray, lam: np.ndarray, eT: np.ndarray, T: float, slow: float, ws: Workspace = FRESH
+         ) -> np.ndarray:
     """``(int_0^T a^4 dt)^(1/4)`` of ``a = Re sum_i r_i exp(lam_i t)``, exactly (``eT = exp(lam T)``, ``slow`` a
     lower bound of every ``|Re lam|``)."""
     n = lam.shape[0]
     # int a^4: pairs first (36), then products of two pairs (330 multisets), in real arithmetic on the real and
     # imaginary parts (batch-independent like cmul, and no complex BLAS call: see _row_sums)
-    pairs = np.empty((n, 36, 2), dtype=complex)  # per pair: (coefficient, exponential)
-    cmul(r_at[:, _PAIR_I], r_at[:, _PAIR_J], out=pairs[..., 0])
-    cmul(eT[:, _PAIR_I], eT[:, _PAIR_J], out=pairs[..., 1])
+    pairs = ws.get("vdv.pairs", (n, 36, 2), complex)  # per pair: (coefficient, exponential)
+    c36a, c36b, r36 = ws.get("vdv.c36a", (n, 36), complex), ws.get("vdv.c36b", (n, 36), complex), ws.get("vdv.r36", (n, 36))
+    cmul(np.take(r_at, _PAIR_I, axis=1, out=c36a), np.take(r_at, _PAIR_J, axis=1, out=c36b), out=pairs[..., 0], tmp=r36)
+    cmul(np.take(eT, _PAIR_I, axis=1, out=c36a), np.take(eT, _PAIR_J, axis=1, out=c36b), out=pairs[..., 1], tmp=r36)
     packed = pairs.view(float)  # (n, 36, 4): coefficient re, im, exponential re, im
-    swapped = packed[..., _SWAP]  # im, re, im, re
-    s2 = lam[:, _PAIR_I] + lam[:, _PAIR_J]
+    swapped = np.take(packed, _SWAP, axis=2, out=ws.get("vdv.swapped", (n, 36, 4)))  # im, re, im, re
+    s2 = np.add(np.take(lam, _PAIR_I, axis=1, out=c36a), np.take(lam, _PAIR_J, axis=1, out=c36b),
+                out=ws.get("vdv.s2", (n, 36), complex))
     paired = np.all(lam.imag[:, 0::2] > 0, axis=1) & np.all(lam[:, 1::2] == lam[:, 0::2].conj(), axis=1)
     a4 = np.empty(n)
     if paired.all():
@@ -220,19 +224,24 @@ def _vdv(r_at: np.ndarray, lam: np.ndarray, eT: np.ndarray, T: float, slow: floa
         idx = np.arange(n)[rows]
         for i in range(0, idx.size, _VDV_ROWS):
             sel = idx[i : i + _VDV_ROWS] if idx.size > _VDV_ROWS or idx.size < n else slice(None)
-            p, q = packed[sel], swapped[sel]
-            pu = np.take(p, U, axis=1)  # (rows, terms, 4)
-            same = (pu * np.take(p, V, axis=1)).reshape(pu.shape[:2] + (2, 2))  # rr.re rr.re, rr.im rr.im, ee ..
-            cross = (pu * np.take(q, V, axis=1)).reshape(same.shape)  # rr.re rr.im, rr.im rr.re, ee.re ee.im, ..
-            re = same[..., 0] - same[..., 1]  # (rows, terms, 2): Re of the coefficient, of the exponential
-            im = cross[..., 0] + cross[..., 1]
-            E4 = np.empty(re.shape[:2], dtype=complex)  # exp(S T) - 1, then / S
+            p, q, s = (packed, swapped, s2) if isinstance(sel, slice) else (packed[sel], swapped[sel], s2[sel])
+            rows_, nt = p.shape[0], len(U)
+            pu = np.take(p, U, axis=1, out=ws.get("vdv.pu", (rows_, nt, 4)))  # (rows, terms, 4)
+            same = np.multiply(pu, np.take(p, V, axis=1, out=ws.get("vdv.pv", (rows_, nt, 4))),
+                               out=ws.get("vdv.same", (rows_, nt, 4))).reshape(rows_, nt, 2, 2)  # re re, im im, ..
+            cross = np.multiply(pu, np.take(q, V, axis=1, out=ws.get("vdv.pv", (rows_, nt, 4))),
+                                out=pu).reshape(rows_, nt, 2, 2)  # re im, im re, of coefficients and exponentials
+            re = np.subtract(same[..., 0], same[..., 1], out=ws.get("vdv.re", (rows_, nt, 2)))  # coefficient, exp.
+            im = np.add(cross[..., 0], cross[..., 1], out=ws.get("vdv.im", (rows_, nt, 2)))
+            E4 = ws.get("vdv.E4", (rows_, nt), complex)  # exp(S T) - 1, then / S
             np.subtract(re[..., 1], 1.0, out=E4.real)
             E4.imag = im[..., 1]
-            s = s2[sel]
-            E4 = _exp_integral_of(E4, np.take(s, U, axis=1) + np.take(s, V, axis=1), T, 4.0 * slow)
-            t = re[..., 0] * E4.real
-            t -= im[..., 0] * E4.imag
+            S4 = np.add(np.take(s, U, axis=1, out=ws.get("vdv.sU", (rows_, nt), complex)),
+                        np.take(s, V, axis=1, out=ws.get("vdv.sV", (rows_, nt), complex)),
+                        out=ws.get("vdv.sU", (rows_, nt), complex))
+            E4 = _exp_integral_of(E4, S4, T, 4.0 * slow)
+            t = np.multiply(re[..., 0], E4.real, out=ws.get("vdv.t", (rows_, nt)))
+            t -= np.multiply(im[..., 0], E4.imag, out=ws.get("vdv.t2", (rows_, nt)))
             t *= weights
             a4[sel] = t.sum(axis=1)  # Re(rr E4), weighted, summed row by row
     return np.maximum(a4, 0.0) ** 0.25

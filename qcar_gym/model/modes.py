@@ -21,6 +21,7 @@ import numpy as np
 
 from qcar_gym.model.params import Params
 from qcar_gym.model.state_space import chain_matrices, chain_state_matrix, mass_vector
+from qcar_gym.model.workspace import FRESH, Workspace
 
 #: Designs with an eigenvalue condition number above this are evaluated on the 8x8 sampled response instead
 #: of modal sums (near-repeated modes, where modal sums would lose digits).
@@ -47,9 +48,9 @@ class Modes:
     cond: np.ndarray
 
 
-def eigenvalues(A: np.ndarray) -> np.ndarray:
+def eigenvalues(A: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Eigenvalues ``(n, k)`` (complex) of real matrices ``A`` ``(n, k, k)``: the numbers of
-    ``np.linalg.eigvals`` (the same LAPACK call), always complex.
+    ``np.linalg.eigvals`` (the same LAPACK call), always complex (into ``out``, complex ``(n, k)``, if given).
 
     Raises
     ------
@@ -58,15 +59,21 @@ def eigenvalues(A: np.ndarray) -> np.ndarray:
     """
     if _EIGVALS is not None:
         with np.errstate(all="ignore"):
-            lam = _EIGVALS(A, signature="d->D")
+            lam = _EIGVALS(A, signature="d->D", out=out)
         if cmath.isfinite(lam.sum()):  # else: not finite, or not converged (NaN): numpy says which, and raises
             return lam
-    return np.linalg.eigvals(A).astype(complex, copy=False)
+    lam = np.linalg.eigvals(A).astype(complex, copy=False)
+    if out is None:
+        return lam
+    out[...] = lam
+    return out
 
 
-def cmul(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+def cmul(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None, tmp: np.ndarray | None = None
+         ) -> np.ndarray:
     """Complex product ``a b`` (broadcast) computed in real arithmetic, each real product and sum rounded once:
-    ``(a.re b.re - a.im b.im) + i (a.re b.im + a.im b.re)``, into ``out`` (complex, the broadcast shape) if given.
+    ``(a.re b.re - a.im b.im) + i (a.re b.im + a.im b.re)``, into ``out`` (complex, the broadcast shape; not
+    ``a`` or ``b``) if given, ``tmp`` (real, the broadcast shape) a scratch array if given.
 
     numpy's complex multiply rounds differently in its vectorised and scalar loops (fused multiply-add) and
     swaps commutative operands when it reuses a temporary, so ``a * b`` for one design can differ in the last bit
@@ -77,9 +84,14 @@ def cmul(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndar
         out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=complex)
     re, im = out.real, out.imag
     np.multiply(ar, br, out=re)
-    re -= ai * bi
-    np.multiply(ar, bi, out=im)
-    im += ai * br
+    if tmp is None:
+        re -= ai * bi
+        np.multiply(ar, bi, out=im)
+        im += ai * br
+    else:
+        re -= np.multiply(ai, bi, out=tmp)
+        np.multiply(ar, bi, out=im)
+        im += np.multiply(ai, br, out=tmp)
     return out
 
 
@@ -104,61 +116,68 @@ _Q_ENTRIES = np.array([[9 * i for i in range(3)], [9 * i + 4 for i in range(3)],
                        [9 * i + 1 for i in range(3)], [9 * i + 5 for i in range(3)]]).ravel()
 
 
-def modes(params: Params, X: np.ndarray, m: np.ndarray | None = None) -> Modes:
+def modes(params: Params, X: np.ndarray, m: np.ndarray | None = None, *, ws: Workspace = FRESH) -> Modes:
     """Modal decomposition of designs ``X`` ``(n, 4)`` (validated); ``m`` ``(n,)``: each row's driver mass [kg]
-    (default ``params.m`` for every row)."""
+    (default ``params.m`` for every row). With a :class:`~qcar_gym.model.workspace.Workspace` ``ws`` the arrays
+    (those of the result too) live in its buffers, valid until its next use."""
     X = np.asarray(X, dtype=float)
     n = X.shape[0]
     M = mass_vector(params, m)  # (4,) or (n, 4)
-    KC = chain_matrices(params, X)  # (n, 4, 2, 4): K and C side by side
-    lam = eigenvalues(chain_state_matrix(M, KC))  # (n, 8)
+    KC = chain_matrices(params, X, out=ws.get("modes.KC", (n, 4, 2, 4)))  # K and C side by side
+    lam = eigenvalues(chain_state_matrix(M, KC, out=ws.get("modes.A", (n, 8, 8))), out=ws.get("modes.lam", (n, 8), complex))
     # Q(lam) = lam^2 M + lam C + K: its diagonal and upper off-diagonal entries (symmetric) of rows 0..2, the
     # products and sums in the order ((lam^2 M) + lam C) + K
-    kc = KC.reshape(n, 32)[:, _Q_ENTRIES].reshape(n, 4, 1, 3)
+    kc = np.take(KC.reshape(n, 32), _Q_ENTRIES, axis=1, out=ws.get("modes.kc", (n, 12))).reshape(n, 4, 1, 3)
     k_diag, c_diag, k_off, c_off = kc[:, 0], kc[:, 1], kc[:, 2], kc[:, 3]  # (n, 1, 3)
     L = lam[:, :, None]
-    Qd = (lam * lam)[:, :, None] * (M[:3] if M.ndim == 1 else M[:, None, :3])
-    Qd += L * c_diag
+    c8 = ws.get("modes.c8", (n, 8), complex)
+    Qd = np.multiply(np.multiply(lam, lam, out=c8)[:, :, None], M[:3] if M.ndim == 1 else M[:, None, :3],
+                     out=ws.get("modes.Qd", (n, 8, 3), complex))
+    Qo = np.multiply(L, c_off, out=ws.get("modes.Qo", (n, 8, 3), complex))
+    Qd += np.multiply(L, c_diag, out=ws.get("modes.Qt", (n, 8, 3), complex))
     Qd += k_diag
-    Qo = L * c_off
     Qo += k_off
     # forward substitution from the thorax: v_0 = 1, row i of Q v = 0 gives v_{i+1}
-    v = np.empty((n, 8, 4), dtype=complex)
+    v = ws.get("modes.v", (n, 8, 4), complex)
     v[..., 0] = 1.0
-    np.divide(np.negative(Qd[..., 0]), Qo[..., 0], out=v[..., 1])
-    t = Qd[..., 1] * v[..., 1]
+    np.divide(np.negative(Qd[..., 0], out=c8), Qo[..., 0], out=v[..., 1])
+    t = np.multiply(Qd[..., 1], v[..., 1], out=c8)
     t += Qo[..., 0]
     np.divide(np.negative(t, out=t), Qo[..., 1], out=v[..., 2])
-    t = Qo[..., 1] * v[..., 1]
-    t += Qd[..., 2] * v[..., 2]
+    t = np.multiply(Qo[..., 1], v[..., 1], out=c8)
+    t += np.multiply(Qd[..., 2], v[..., 2], out=ws.get("modes.c8b", (n, 8), complex))
     np.divide(np.negative(t, out=t), Qo[..., 2], out=v[..., 3])
-    norm = np.abs(v)
+    norm = np.abs(v, out=ws.get("modes.r84", (n, 8, 4)))
     norm *= norm
-    norm = norm.sum(axis=-1, keepdims=True)
+    norm = norm.sum(axis=-1, keepdims=True, out=ws.get("modes.norm", (n, 8, 1)))
     v /= np.sqrt(norm, out=norm)
     # y = [-K v / lam, M v] of each mode side by side (the condition number's ||y||), M v first
-    y = np.empty((n, 8, 8), dtype=complex)
+    y = ws.get("modes.y", (n, 8, 8), complex)
     Mv = np.multiply(M[:, None, :] if M.ndim == 2 else M, v, out=y[..., 4:])
-    Cv = np.einsum("nij,nmj->nmi", np.ascontiguousarray(KC[:, :, 1]), v)
+    KCc = ws.get("modes.KCc", (n, 2, 4, 4))  # K and C each contiguous (einsum sums in its own order by strides)
+    KCc[...] = KC.transpose(0, 2, 1, 3)
+    Cv = np.einsum("nij,nmj->nmi", KCc[:, 1], v, out=ws.get("modes.Cv", (n, 8, 4), complex))
     # v^T (2 lam M + C) v (no conjugate), complex products in real arithmetic (cmul) and the 4 terms added in a
     # fixed order, so that a design's value does not depend on how numpy lays out its batch (see cmul).
-    p = cmul(2.0 * L, Mv)
+    tmp = ws.get("modes.r84", (n, 8, 4))
+    p = cmul(np.multiply(L, 2.0, out=ws.get("modes.c81", (n, 8, 1), complex)), Mv,
+             out=ws.get("modes.p", (n, 8, 4), complex), tmp=tmp)
     p += Cv
-    p = cmul(v, p)
-    den = p[..., 0] + p[..., 1]
+    p = cmul(v, p, out=Cv, tmp=tmp)
+    den = np.add(p[..., 0], p[..., 1], out=ws.get("modes.den", (n, 8), complex))
     den += p[..., 2]
     den += p[..., 3]
     # condition number ||x|| ||y|| / |y^T x| with ||x||^2 = 1 + |lam|^2 (||v|| = 1)
-    np.einsum("nij,nmj->nmi", np.ascontiguousarray(KC[:, :, 0]), v, out=y[..., :4])
+    np.einsum("nij,nmj->nmi", KCc[:, 0], v, out=y[..., :4])
     y[..., :4] /= L
     yf = y.view(float)
-    y2 = np.einsum("nmk,nmk->nm", yf, yf)
+    y2 = np.einsum("nmk,nmk->nm", yf, yf, out=ws.get("modes.y2", (n, 8)))
     lf = lam.view(float).reshape(n, 8, 2)
-    x2 = np.einsum("nmk,nmk->nm", lf, lf)
+    x2 = np.einsum("nmk,nmk->nm", lf, lf, out=ws.get("modes.cond", (n, 8)))
     x2 += 1.0
     x2 *= y2
     df = den.view(float).reshape(n, 8, 2)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        x2 /= np.einsum("nmk,nmk->nm", df, df)
+        x2 /= np.einsum("nmk,nmk->nm", df, df, out=y2)
     cond = np.sqrt(x2, out=x2)  # inf where |y^T x| = 0, NaN where something is not finite
     return Modes(lam=lam, v=v, den=den, cond=cond)

@@ -94,12 +94,16 @@ def _chain_map(params: Params) -> tuple[np.ndarray, np.ndarray]:
     return L, b
 
 
-def chain_matrices(params: Params, X: np.ndarray) -> np.ndarray:
+def chain_matrices(params: Params, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Stiffness and damping matrices of designs ``X`` ``(n, 4)`` side by side: ``(n, 4, 2, 4)``, ``[:, :, 0]``
     is ``K`` and ``[:, :, 1]`` is ``C`` (each ``(n, 4, 4)``, symmetric tridiagonal: a chain of links thorax-pelvis,
-    pelvis-sprung (cushion), sprung-unsprung (suspension), unsprung-road (tyre spring))."""
+    pelvis-sprung (cushion), sprung-unsprung (suspension), unsprung-road (tyre spring)); into ``out`` (C-contiguous
+    ``(n, 4, 2, 4)``) if given."""
     L, b = _chain_map(params)
-    return (np.asarray(X, dtype=float) @ L + b).reshape(-1, 4, 2, 4)
+    X = np.asarray(X, dtype=float)
+    flat = np.matmul(X, L, out=None if out is None else out.reshape(X.shape[0], 32))
+    flat += b
+    return flat.reshape(-1, 4, 2, 4)
 
 
 def mass_stiffness_damping(params: Params, X: np.ndarray, m: np.ndarray | None = None
@@ -116,13 +120,14 @@ def mass_stiffness_damping(params: Params, X: np.ndarray, m: np.ndarray | None =
 _TOP = np.hstack([np.zeros((4, 4)), np.eye(4)])  # the upper half of A: z' = w
 
 
-def chain_state_matrix(M: np.ndarray, KC: np.ndarray) -> np.ndarray:
+def chain_state_matrix(M: np.ndarray, KC: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """:func:`first_order_matrix` from masses ``(4,)`` or ``(n, 4)`` and :func:`chain_matrices` ``KC``
-    ``(n, 4, 2, 4)`` (the same numbers, fewer operations)."""
+    ``(n, 4, 2, 4)`` (the same numbers, fewer operations), into ``out`` ``(n, 8, 8)`` if given."""
     n = KC.shape[0]
-    A = np.empty((n, N_STATE, N_STATE))
+    A = np.empty((n, N_STATE, N_STATE)) if out is None else out
     A[:, :4] = _TOP
-    np.divide(np.negative(KC.reshape(n, 4, 8)), M[..., :, None], out=A[:, 4:])
+    np.negative(KC.reshape(n, 4, 8), out=A[:, 4:])
+    A[:, 4:] /= M[..., :, None]
     return A
 
 

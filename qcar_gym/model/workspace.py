@@ -14,14 +14,18 @@ import numpy as np
 
 
 class Workspace:
-    """Named scratch arrays of one call (not shared between threads: make one per call)."""
+    """Named scratch arrays of one call (not shared between threads: make one per call).
 
-    def __init__(self) -> None:
-        self._buffers: dict[str, np.ndarray] = {}
+    ``keep=False`` makes every :meth:`get` a plain ``np.empty`` (for a call of one chunk: nothing to reuse)."""
+
+    def __init__(self, keep: bool = True) -> None:
+        self._buffers: dict[str, np.ndarray] | None = {} if keep else None
 
     def get(self, name: str, shape: tuple[int, ...], dtype=float) -> np.ndarray:
         """An uninitialised C-contiguous array of ``shape`` and ``dtype`` backed by buffer ``name`` (grown when
         too small; its contents are whatever the last user left)."""
+        if self._buffers is None:
+            return np.empty(shape, dtype=dtype)
         size = math.prod(shape)
         buf = self._buffers.get(name)
         if buf is None or buf.dtype != dtype or buf.size < size:
@@ -29,4 +33,8 @@ class Workspace:
         return buf[:size].reshape(shape)
 
 
-__all__ = ["Workspace"]
+#: A workspace that keeps nothing (every array fresh).
+FRESH = Workspace(keep=False)
+
+
+__all__ = ["FRESH", "Workspace"]
