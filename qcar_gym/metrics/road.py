@@ -109,7 +109,7 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
                    ) -> tuple[dict, np.ndarray]:
     """Metrics of one chunk of designs and each design's largest eigenvalue condition number (``m`` ``(n,)``:
     each row's driver mass [kg], default ``params.m``)."""
-    md = modes(params, X, m)
+    md = modes(params, X, m, ws=ws)
     # The response is real: only the modes with Im(lam) >= 0 are run, a conjugate pair weighted 2.
     order, weight = upper_modes(md.lam)
     n, M = order.shape
@@ -124,7 +124,7 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     beta0 = b * dt * phi1 - beta1  # b dt (phi1 - phi2)
     mu = np.exp(z)
     # mu^j for j = 0..B by doubling (|mu| <= 1, so no growth)
-    powers = np.empty((n, M, B + 1), dtype=complex)
+    powers = ws.get("road.powers", (n, M, B + 1), complex)
     powers[..., 0] = 1.0
     step, filled = mu, 1
     while filled <= B:
@@ -132,10 +132,10 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
         np.multiply(powers[..., :s], step[..., None], out=powers[..., filled : filled + s])
         filled += s
         step = step * step
-    a = np.empty((n, M, B + 1), dtype=complex)  # modal Markov parameters a_0..a_B
+    a = ws.get("road.a", (n, M, B + 1), complex)  # modal Markov parameters a_0..a_B
     a[..., 0] = beta1
     np.multiply(beta1[..., None], powers[..., 1:], out=a[..., 1:])
-    a[..., 1:] += beta0[..., None] * powers[..., :-1]
+    a[..., 1:] += np.multiply(beta0[..., None], powers[..., :-1], out=ws.get("road.t", (n, M, B), complex))
     # pre-states p_b, b = 0..nb-1, in Q: p_0 = -beta1 u_0 (rest), then the block input sums
     # E_b = sum_i a_{B-i} u_{bB+i} (one real product, road blocks x designs.modes.re/im) turned into
     # p_{b+1} = mu^B p_b + E_b in place (sequential over blocks only)
@@ -153,17 +153,17 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     P = Q.view(float)  # (nb, n, 2M): [Re p, Im p] interleaved
     # outputs a_t, a_s, z_s - z_u, z_u (tyre deflection subtracts u below) as Re sum_m coef_om xi_m
     lam2 = lam * lam
-    coef = np.empty((n, 4, M), dtype=complex)
+    coef = ws.get("road.coef", (n, 4, M), complex)
     np.multiply(lam2, v[..., IT], out=coef[:, 0])
     np.multiply(lam2, v[..., IS], out=coef[:, 1])
     np.subtract(v[..., IS], v[..., IU], out=coef[:, 2])
     coef[:, 3] = v[..., IU]
-    g = np.einsum("nom,nmj->noj", coef, a[..., :B]).real  # real Markov parameters (n, 4, B)
+    g = np.einsum("nom,nmj->noj", coef, a[..., :B], out=ws.get("road.gc", (n, 4, B), complex)).real  # (n, 4, B)
     g[:, 3, 0] -= 1.0  # tyre deflection z_u - z_r: feed-through -u_k
     # Block b of output o: y[o, i] = sum_{l<=i} g[o, i-l] u[bB+l] + Re sum_m coef_om mu_m^i p_{m,b}, i.e.
     # Wu (B x B) @ u_b + Wp (B x 2M) @ [Re p_b, Im p_b]: Wu the lower-triangular Toeplitz matrix of g,
     # Wp[i] = (Re, -Im)(coef_om mu_m^i), interleaved like p viewed as real numbers.
-    Wp = np.empty((n, 4, B, M), dtype=complex)
+    Wp = ws.get("road.Wp", (n, 4, B, M), complex)
     np.multiply(coef[:, :, None, :], powers.transpose(0, 2, 1)[:, None, :B, :], out=Wp)
     Wp = np.conj(Wp, out=Wp).view(float)  # (n, 4, B, 2M)
     U = lift.U  # (nb, B)
@@ -173,15 +173,17 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     # design, each design's own). Samples past the road's end, in the last block, are taken off below.
     Pd = P.transpose(1, 0, 2)  # (n, nb, 2M), design by design (strided views BLAS reads as they are)
     PdT = Pd.transpose(0, 2, 1)  # (n, 2M, nb)
-    Cpu = np.matmul(PdT, U)[:, None]  # (n, 1, 2M, B)
-    Cpp = np.matmul(PdT, Pd)[:, None]  # (n, 1, 2M, 2M)
+    Cpu = np.matmul(PdT, U, out=ws.get("road.Cpu", (n, 2 * M, B)))[:, None]  # (n, 1, 2M, B)
+    Cpp = np.matmul(PdT, Pd, out=ws.get("road.Cpp", (n, 2 * M, 2 * M)))[:, None]  # (n, 1, 2M, 2M)
     idx, lower = _toeplitz_gather(B)
     g3, Wp3 = g[:, 1:], Wp[:, 1:]
-    Wu3 = np.take(g3, idx, axis=-1)  # (n, 3, B, B): Wu[i, l] = g[i - l], l <= i
+    Wu3 = np.take(g3, idx, axis=-1, out=ws.get("road.Wu3", (n, 3, B, B)))  # Wu[i, l] = g[i - l], l <= i
     Wu3 *= lower
     ss = np.empty((n, 4))  # sums of y^2 over the road's samples; the head acceleration's from its samples below
-    ss[:, 1:] = (np.einsum("noj,noj->no", g3 @ lift.H, g3) + 2.0 * np.einsum("nobl,nobl->no", Wp3 @ Cpu, Wu3)
-                 + np.einsum("nobr,nobr->no", Wp3 @ Cpp, Wp3))  # all blocks, padding included
+    ss[:, 1:] = np.einsum("noj,noj->no", np.matmul(g3, lift.H, out=ws.get("road.gH", (n, 3, B))), g3)
+    ss[:, 1:] += 2.0 * np.einsum("nobl,nobl->no", np.matmul(Wp3, Cpu, out=ws.get("road.WpC", (n, 3, B, B))), Wu3)
+    ss[:, 1:] += np.einsum("nobr,nobr->no", np.matmul(Wp3, Cpp, out=ws.get("road.WpP", (n, 3, B, 2 * M))), Wp3)
+    # (all blocks, padding included)
     r = K - (nb - 1) * B  # samples of the road in the last block
     y_first = g[:, :, 0] * U[0, 0] + np.einsum("nor,nr->no", Wp[:, :, 0, :], P[0])  # (n, 4): sample k = 0
     y_last = g @ lift.lagged[:, (nb - 1) * B :] + np.einsum("nobr,nr->nob", Wp, P[-1])  # (n, 4, B): last block
@@ -190,7 +192,8 @@ def _chunk_metrics(params: Params, X: np.ndarray, lift: _RoadLift, m: np.ndarray
     # design in one product with the road's lagged samples, then each design's pre-state part P_b Wp^T
     peak, a4 = np.empty(n), np.empty(n)
     g0 = np.ascontiguousarray(g[:, 0])  # (n, B)
-    WpT = np.ascontiguousarray(Wp[:, 0].transpose(0, 2, 1))  # (n, 2M, B)
+    WpT = ws.get("road.WpT", (n, 2 * M, B))  # (n, 2M, B)
+    WpT[...] = Wp[:, 0].transpose(0, 2, 1)
     for i in range(0, n, _OUT_CHUNK):
         s = slice(i, min(i + _OUT_CHUNK, n))
         c = s.stop - s.start

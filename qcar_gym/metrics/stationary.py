@@ -35,6 +35,7 @@ from qcar_gym.model.state_space import IP, IS, IT, IU, as_designs, first_order_m
 from qcar_gym.model.modes import COND_LIMIT, modes
 from qcar_gym.model.params import Params
 from qcar_gym.model.roads import ISO8608_GD0
+from qcar_gym.model.workspace import FRESH, Workspace
 
 #: ISO 8608 reference spatial frequency [cycle/m].
 N0 = 0.1
@@ -85,34 +86,56 @@ def _wk_kernel(lam: np.ndarray) -> np.ndarray:
     return (_WK_COEF / (_WK_CONJ_POLES + lam[..., None])).sum(axis=-1)
 
 
-def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None
+_BLOCK = 1024  # designs per block of the (designs, 8, 8) modal covariances (arrays reused block to block)
+
+
+def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None, ws: Workspace = FRESH
                      ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Variances at unit road-velocity density (``q = 1``) by the modal closed form and each design's worst
-    eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``), for one chunk of designs."""
+    eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``), for one chunk of designs
+    (one modal decomposition; the covariances in blocks of :data:`_BLOCK` designs)."""
     md = modes(params, X, m)
-    lam, v = md.lam, md.v  # (n, 8), (n, 8, 4)
-    g = params.k_y * v[..., IU] / (lam * md.den)  # modal weights of B = [-1, 0]
-    S = -(g[:, :, None] * np.conj(g)[:, None, :]) / (lam[:, :, None] + np.conj(lam)[:, None, :])  # (n, 8, 8)
+    n = md.lam.shape[0]
+    out = {k: np.empty(n) for k in ("HA", "SMA", "SD", "TD", "AW_seat", "AW_head")}
+    for i in range(0, n, _BLOCK):
+        j = min(i + _BLOCK, n)
+        _block_variances(params, md.lam[i:j], md.v[i:j], md.den[i:j], {k: v[i:j] for k, v in out.items()},
+                         ws if n > _BLOCK else FRESH)
+    return out, md.cond.max(axis=1)
 
-    def var(rho: np.ndarray) -> np.ndarray:
-        return np.einsum("ni,nij,nj->n", rho, S, np.conj(rho)).real
 
-    lam2 = lam * lam
-    rho_seat, rho_head = lam2 * v[..., IP], lam2 * v[..., IT]
-    out = {
-        "HA": var(rho_head),
-        "SMA": var(lam2 * v[..., IS]),
-        "SD": var(v[..., IS] - v[..., IU]),
-        "TD": var(v[..., IU]),
-    }
+def _block_variances(params: Params, lam: np.ndarray, v: np.ndarray, den: np.ndarray, out: dict, ws: Workspace
+                     ) -> None:
+    """The variances of one block of designs into ``out`` (views of the chunk's arrays)."""
+    b = lam.shape[0]
+    g = np.multiply(v[..., IU], params.k_y, out=ws.get("st.g", (b, 8), complex))
+    g /= np.multiply(lam, den, out=ws.get("st.t8", (b, 8), complex))  # modal weights of B = [-1, 0]
+    gc = np.conj(g, out=ws.get("st.t8", (b, 8), complex))
+    S = np.multiply(g[:, :, None], gc[:, None, :], out=ws.get("st.S", (b, 8, 8), complex))
+    np.negative(S, out=S)
+    lc = np.conj(lam, out=ws.get("st.t8", (b, 8), complex))
+    S /= np.add(lam[:, :, None], lc[:, None, :], out=ws.get("st.D", (b, 8, 8), complex))  # (b, 8, 8)
+    conj = ws.get("st.conj", (b, 8), complex)
+
+    def var(rho: np.ndarray, key: str) -> None:
+        out[key][...] = np.einsum("ni,nij,nj->n", rho, S, np.conj(rho, out=conj)).real
+
+    lam2 = np.multiply(lam, lam, out=ws.get("st.lam2", (b, 8), complex))
+    rho_seat = np.multiply(lam2, v[..., IP], out=ws.get("st.rho_seat", (b, 8), complex))
+    rho_head = np.multiply(lam2, v[..., IT], out=ws.get("st.rho_head", (b, 8), complex))
+    rho = ws.get("st.rho", (b, 8), complex)
+    var(rho_head, "HA")
+    var(np.multiply(lam2, v[..., IS], out=rho), "SMA")
+    var(np.subtract(v[..., IS], v[..., IU], out=rho), "SD")
+    var(v[..., IU], "TD")
     # Filter blocks: with D_kl = gamma_k conj(gamma_l) / (p_k + conj(p_l)) (Hermitian, fixed) the weighted
     # variance gamma^T E[xi xi^H] conj(gamma) collapses to 2 Re sum_i conj(m_i) rho_i F(lam_i), m = rho^T S,
     # F(lam) = sum_k c_k / (conj(p_k) + lam), c_k = (beta^T D)_k conj(beta_k): all denominators sums of poles.
     F = _wk_kernel(lam)
     for key, rho in (("AW_seat", rho_seat), ("AW_head", rho_head)):
-        mS = np.einsum("ni,nij->nj", rho, S)
-        out[key] = 2.0 * np.einsum("nj,nj,nj->n", np.conj(mS), rho, F).real
-    return out, md.cond.max(axis=1)
+        mS = np.einsum("ni,nij->nj", rho, S, out=ws.get("st.mS", (b, 8), complex))
+        out[key][...] = np.einsum("nj,nj,nj->n", np.conj(mS, out=mS), rho, F).real
+        out[key] *= 2.0
 
 
 def augmented_system(params: Params, X: np.ndarray, m: np.ndarray | None = None
@@ -188,12 +211,14 @@ def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -
     of :data:`CHUNK` designs."""
     X = np.asarray(X, dtype=float)
     n = X.shape[0]
+    ws = Workspace()  # the blocks' arrays, reused from block to block and chunk to chunk
     if n <= CHUNK:
-        var, cond = _modal_variances(params, X, m)
+        var, cond = _modal_variances(params, X, m, ws)
     else:
         var, cond = {}, np.empty(n)
         for i in range(0, n, CHUNK):
-            part, cond[i : i + CHUNK] = _modal_variances(params, X[i : i + CHUNK], None if m is None else m[i : i + CHUNK])
+            part, cond[i : i + CHUNK] = _modal_variances(params, X[i : i + CHUNK],
+                                                         None if m is None else m[i : i + CHUNK], ws)
             for k, v in part.items():
                 var.setdefault(k, np.empty(n))[i : i + CHUNK] = v
     bad = ~(cond <= COND_LIMIT)
