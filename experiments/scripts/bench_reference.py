@@ -1,14 +1,13 @@
-"""Time of the reference solver (version 3) against version 1 (``method="legacy"``) in the same run, one core.
+"""Time of the reference solver (version 3), one core.
 
-    python experiments/scripts/bench_reference.py [--quick] [--skip-legacy-roads] [--skip-legacy] [--constrained-only]
+    python experiments/scripts/bench_reference.py [--quick] [--constrained-only]
     python experiments/scripts/bench_reference.py --dataset
 
-For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, with
-both solvers, and prints CPU seconds (``time.process_time``, one thread), the optimum values and their relative
-differences, then the median time of version 3 over the step conditions. Conditions: the step road at nine
-driver masses from 50 to 110 kg, the bump, and the ISO 8608 C road at 20 m/s (seed 1), where version 1 misses
-the CF basin. Version 1 on the roads takes minutes; ``--skip-legacy-roads`` leaves it out there,
-``--skip-legacy`` everywhere.
+For each condition it solves the ideal point (HA, CF, SD, TD) and, on the step, the ``J_mixed`` optimum, and
+prints CPU seconds (``time.process_time``, one thread) and the optimum values, then the median time over the step
+conditions. Conditions: the step road at nine driver masses from 50 to 110 kg, the bump, and the ISO 8608 C road
+at 20 m/s (seed 1). (Solver version 1, ``method="legacy"``, is gone; cold solves against another checkout of the
+code, in fresh processes, are in ``bench_speed.py --base``.)
 
 Then the constrained solver (version 2: a 9^4 grid) on the ride problem's ``AW_seat`` at four conditions and on
 the robust problem's default, each against version 1's 11^4 grid in the same run (``grid=11``; the feasibility
@@ -32,24 +31,13 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 import qcar_gym  # noqa: E402
-from qcar_gym.metrics.definitions import MIXED_TERMS, mixed_objective  # noqa: E402
-from qcar_gym.references.solver import reference_minimum  # noqa: E402
+from qcar_gym.metrics.definitions import MIXED_TERMS  # noqa: E402
 
 
 def solve_new(prob, mixed: bool):
     """Version 3 through the problem: one grid, the four terms polished together, then J_mixed (same call)."""
     fresh = qcar_gym.Problem(prob.params, prob.road)  # no grid or optimum held from an earlier call
     return fresh.solve_references(list(MIXED_TERMS) + (["mixed"] if mixed else []))
-
-
-def solve_legacy(prob, mixed: bool):
-    """Version 1: a grid per objective, one scipy Nelder-Mead start at a time."""
-    res = {k: reference_minimum(prob.objective(k), prob.bounds, method="legacy") for k in MIXED_TERMS}
-    if mixed:
-        ideal = {k: res[k].fun for k in MIXED_TERMS}
-        res["mixed"] = reference_minimum(lambda X: mixed_objective(prob.metrics(X), ideal), prob.bounds,
-                                         method="legacy")
-    return res
 
 
 def timed(fn, *args):
@@ -61,8 +49,6 @@ def timed(fn, *args):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="step at m = 80 only")
-    ap.add_argument("--skip-legacy-roads", action="store_true", help="no version 1 on the bump and ISO road")
-    ap.add_argument("--skip-legacy", action="store_true", help="no version 1 at all")
     ap.add_argument("--constrained-only", action="store_true", help="only the constrained (ride, robust) part")
     ap.add_argument("--dataset", action="store_true",
                     help="only the shipped ride dataset solved again, with and without the kept grids")
@@ -141,24 +127,18 @@ def dataset_rebuild() -> None:
 
 def unconstrained(args) -> None:
     masses = (80,) if args.quick else (50, 57.5, 65, 72.5, 80, 87.5, 95, 102.5, 110)
-    conditions = [(f"step m={m:g}", dict(m=float(m)), True, not args.skip_legacy) for m in masses]
+    conditions = [(f"step m={m:g}", dict(m=float(m)), True) for m in masses]
     if not args.quick:
-        legacy_roads = not (args.skip_legacy_roads or args.skip_legacy)
-        conditions += [("bump", dict(road="bump"), False, legacy_roads),
+        conditions += [("bump", dict(road="bump"), False),
                        ("ISO C 20 m/s seed 1", dict(road="iso8608", road_kwargs={"road_class": "C", "speed": 20,
-                                                                                  "seed": 1}), False,
-                        legacy_roads)]
-    print(f"{'condition':22} {'v3 CPU s':>9} {'v1 CPU s':>9} {'speed-up':>8}  objective: v3 value (v3/v1 - 1)")
+                                                                                  "seed": 1}), False)]
+    print(f"{'condition':22} {'v3 CPU s':>9}  objective: v3 value")
     step_times = []
-    for label, kw, mixed, legacy in conditions:
+    for label, kw, mixed in conditions:
         prob = qcar_gym.make_problem("paper", **kw)
         new, t_new = timed(solve_new, prob, mixed)
-        old, t_old = timed(solve_legacy, prob, mixed) if legacy else (None, float("nan"))
-        cells = []
-        for k, r in new.items():
-            rel = "" if old is None else f" ({r.fun / old[k].fun - 1:+.1e})"
-            cells.append(f"{k}: {r.fun:.10g}{rel}")
-        print(f"{label:22} {t_new:9.2f} {t_old:9.2f} {t_old / t_new:8.1f}  " + "; ".join(cells), flush=True)
+        cells = [f"{k}: {r.fun:.10g}" for k, r in new.items()]
+        print(f"{label:22} {t_new:9.2f}  " + "; ".join(cells), flush=True)
         if mixed:
             step_times.append(t_new)
     print(f"median over the {len(step_times)} step conditions (ideal point + J_mixed): "

@@ -35,7 +35,7 @@ def sampled_peak(r: np.ndarray, lam: np.ndarray, dt: float, n_samples: int, ws: 
     n, m = order.shape
     ix = np.arange(n)[:, None]
     W = ws.get("peak.W", (n, SUBS, m), complex)  # block weights of the first chunk
-    np.multiply(r[ix, order], weight, out=W[:, 0])
+    np.multiply(r[ix, order], weight.astype(complex), out=W[:, 0])  # (complex: no conversion buffers)
     step = np.exp(lam[ix, order] * dt)
     P = ws.get("peak.P", (n, m, SUB), complex)  # mu^j, j < SUB, by doubling
     P[..., 0] = 1.0

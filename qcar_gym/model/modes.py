@@ -127,11 +127,15 @@ def modes(params: Params, X: np.ndarray, m: np.ndarray | None = None, *, ws: Wor
     lam = eigenvalues(chain_state_matrix(M, KC, out=ws.get("modes.A", (n, 8, 8))), out=ws.get("modes.lam", (n, 8), complex))
     # Q(lam) = lam^2 M + lam C + K: its diagonal and upper off-diagonal entries (symmetric) of rows 0..2, the
     # products and sums in the order ((lam^2 M) + lam C) + K
-    kc = np.take(KC.reshape(n, 32), _Q_ENTRIES, axis=1, out=ws.get("modes.kc", (n, 12))).reshape(n, 4, 1, 3)
+    # (the real coefficients as complex numbers with zero imaginary parts: numpy would convert them operation by
+    # operation, through buffers; the products and sums are the same)
+    kc = ws.get("modes.kc", (n, 4, 1, 3), complex)
+    kc.reshape(n, 12)[...] = np.take(KC.reshape(n, 32), _Q_ENTRIES, axis=1)
     k_diag, c_diag, k_off, c_off = kc[:, 0], kc[:, 1], kc[:, 2], kc[:, 3]  # (n, 1, 3)
+    Mc = M.astype(complex)
     L = lam[:, :, None]
     c8 = ws.get("modes.c8", (n, 8), complex)
-    Qd = np.multiply(np.multiply(lam, lam, out=c8)[:, :, None], M[:3] if M.ndim == 1 else M[:, None, :3],
+    Qd = np.multiply(np.multiply(lam, lam, out=c8)[:, :, None], Mc[:3] if M.ndim == 1 else Mc[:, None, :3],
                      out=ws.get("modes.Qd", (n, 8, 3), complex))
     Qo = np.multiply(L, c_off, out=ws.get("modes.Qo", (n, 8, 3), complex))
     Qd += np.multiply(L, c_diag, out=ws.get("modes.Qt", (n, 8, 3), complex))
@@ -150,12 +154,15 @@ def modes(params: Params, X: np.ndarray, m: np.ndarray | None = None, *, ws: Wor
     norm = np.abs(v, out=ws.get("modes.r84", (n, 8, 4)))
     norm *= norm
     norm = norm.sum(axis=-1, keepdims=True, out=ws.get("modes.norm", (n, 8, 1)))
-    v /= np.sqrt(norm, out=norm)
+    normc = ws.get("modes.normc", (n, 8, 1), complex)
+    normc.real = np.sqrt(norm, out=norm)
+    normc.imag = 0.0
+    v /= normc
     # y = [-K v / lam, M v] of each mode side by side (the condition number's ||y||), M v first
     y = ws.get("modes.y", (n, 8, 8), complex)
-    Mv = np.multiply(M[:, None, :] if M.ndim == 2 else M, v, out=y[..., 4:])
-    KCc = ws.get("modes.KCc", (n, 2, 4, 4))  # K and C each contiguous (einsum sums in its own order by strides)
-    KCc[...] = KC.transpose(0, 2, 1, 3)
+    Mv = np.multiply(Mc[:, None, :] if M.ndim == 2 else Mc, v, out=y[..., 4:])
+    KCc = ws.get("modes.KCc", (n, 2, 4, 4), complex)  # K and C each contiguous (einsum sums in its own order
+    KCc[...] = KC.transpose(0, 2, 1, 3)  # by strides), as complex numbers
     Cv = np.einsum("nij,nmj->nmi", KCc[:, 1], v, out=ws.get("modes.Cv", (n, 8, 4), complex))
     # v^T (2 lam M + C) v (no conjugate), complex products in real arithmetic (cmul) and the 4 terms added in a
     # fixed order, so that a design's value does not depend on how numpy lays out its batch (see cmul).

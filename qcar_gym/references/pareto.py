@@ -48,7 +48,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from qcar_gym.utils.fileio import atomic_write_text, package_data_path, read_package_json
-from qcar_gym.references.solver import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
+from qcar_gym.references.solver import grid_local_minima as _grid_local_minima, reference_minimum, unit_grid, unit_to_box
 
 #: Version of the front method; part of every cache key (bump when the method changes).
 FRONT_VERSION = 2

@@ -31,17 +31,25 @@ and away from every low grid point could in principle still be missed, so the te
 seeded random samples and CMA-ES at off-preset conditions, and on the ISO 8608 C road at 20 m/s (seed 1), where
 version 1 missed the crest factor's basin (version 3 finds it through the refined stencil). The grid is
 ``Problem.reference_grid`` per axis: 9 on the step, 11 on sampled roads (with 9, that ISO basin is missed).
-``method="legacy"`` runs version 1 (one grid per objective, one scipy Nelder-Mead start at a time) for
-benchmarks.
+
+The batched Nelder-Mead and the KKT test live in :mod:`qcar_gym.references.nelder_mead`, the grid and the result
+type in :mod:`qcar_gym.references.common`, the constrained solver in :mod:`qcar_gym.references.constrained`; every
+name of theirs that other modules use is importable from here too.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
+
+from qcar_gym.references.common import (Box, GridValues, Metrics, ReferenceResult, grid_local_minima, grid_values,
+                                        unit_grid, unit_to_box)
+from qcar_gym.references.constrained import (CONSTRAINED_SOLVER_GRID, CONSTRAINED_SOLVER_VERSION, FEASIBILITY_MARGIN,
+                                             constrained_metric_minimum, constrained_reference_minimum)
+from qcar_gym.references.nelder_mead import (KKT_RTOL, KKT_STEPS, LINE_STEPS, batched_nelder_mead, duplicate_starts,
+                                             kkt_release)
 
 SOLVER_VERSION = 3
 
@@ -49,11 +57,6 @@ SOLVER_VERSION = 3
 XATOL, FRTOL = 1e-9, 1e-10
 #: ... except the first of each start, which only has to find the face of the box the minimum lies on.
 FIRST_XATOL, FIRST_FRTOL = 1e-5, 1e-4
-#: Steps inwards (normalised) that test whether a coordinate on a face of the box should leave it: it does when
-#: one lowers f by more than KKT_RTOL of it (a minimum closer to the face than that is worth less than 1e-9).
-KKT_STEPS, KKT_RTOL = np.array([1e-6, 1e-4]), 1e-10
-#: Steps inwards (normalised) of the line search along a released coordinate.
-LINE_STEPS = 1e-6 * 4.0 ** np.arange(10)
 #: After the loose run, a start this close (normalised, max-norm) to a better one of its objective is dropped.
 DUPLICATE_DIST = 1e-3
 #: How often a coordinate may be sent back inside by the KKT test.
@@ -67,225 +70,6 @@ RESTART_RTOL = 1e-10
 FIRST_SETTLED_MARGIN, SETTLED_MARGIN = 5e-2, 1e-2
 #: Nelder-Mead runs per start at most.
 MAX_RUNS = 12
-
-Metrics = Mapping[str, np.ndarray]
-
-
-@dataclass(frozen=True)
-class ReferenceResult:
-    """Result of :func:`reference_minimum`: ``x`` (physical units), ``fun``, evaluations used ``nfev``."""
-
-    x: np.ndarray
-    fun: float
-    nfev: int
-    starts: list = field(default_factory=list, repr=False)  # (x, fun) of every polished start
-
-    def __post_init__(self) -> None:
-        # results are memoised and shared: make the design read-only so no caller can alter the cache
-        x = np.array(self.x, dtype=float)
-        x.setflags(write=False)
-        object.__setattr__(self, "x", x)
-
-
-def _grid_local_minima(F: np.ndarray) -> np.ndarray:
-    """Flat indices of grid points no worse than any neighbour (incl. diagonals), best first."""
-    d = F.ndim
-    pad = np.pad(F, 1, mode="constant", constant_values=np.inf)
-    is_min = np.ones(F.shape, dtype=bool)
-    for off in itertools.product((-1, 0, 1), repeat=d):
-        if not any(off):
-            continue
-        sl = tuple(slice(1 + o, 1 + o + s) for o, s in zip(off, F.shape))
-        is_min &= F <= pad[sl]
-    idx = np.flatnonzero(is_min.ravel())
-    return idx[np.argsort(F.ravel()[idx], kind="stable")]
-
-
-@dataclass(frozen=True)
-class GridValues:
-    """The solver's grid: normalised points ``U`` ``(grid**d, d)``, every metric on them, evaluations used."""
-
-    grid: int
-    U: np.ndarray
-    metrics: Metrics
-    nfev: int
-
-
-def unit_grid(d: int, grid: int) -> np.ndarray:
-    """The solvers' full-factorial grid: ``grid**d`` points ``(grid**d, d)`` of the unit cube, ``grid`` per axis
-    (``np.linspace(0, 1, grid)``), the last coordinate varying fastest."""
-    axes = np.linspace(0.0, 1.0, grid)
-    return np.stack(np.meshgrid(*([axes] * d), indexing="ij"), axis=-1).reshape(-1, d)
-
-
-def unit_to_box(u: np.ndarray, bounds: np.ndarray) -> np.ndarray:
-    """Normalised designs ``u`` (in ``[0, 1]^d``) -> physical designs in the box ``bounds`` ``(d, 2)`` (an
-    array), pinned into the box so rounding never leaves it."""
-    return np.clip(bounds[:, 0] + np.asarray(u) * (bounds[:, 1] - bounds[:, 0]), bounds[:, 0], bounds[:, 1])
-
-
-class _Box:
-    def __init__(self, bounds: np.ndarray):
-        self.bounds = np.asarray(bounds, dtype=float)
-        if self.bounds.ndim != 2 or self.bounds.shape[1] != 2 or not np.all(self.bounds[:, 1] > self.bounds[:, 0]):
-            raise ValueError(f"bounds must be (d, 2) with upper > lower, got {self.bounds.tolist()}")
-        self.lo = self.bounds[:, 0]
-        self.span = self.bounds[:, 1] - self.bounds[:, 0]
-
-    def to_x(self, u: np.ndarray) -> np.ndarray:
-        return unit_to_box(u, self.bounds)
-
-    def to_u(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((np.asarray(x, dtype=float) - self.lo) / self.span, 0.0, 1.0)
-
-
-def grid_values(metrics_fn: Callable[[np.ndarray], Metrics], bounds: np.ndarray, grid: int = 11) -> GridValues:
-    """Evaluate every metric of ``metrics_fn`` on the solver's full-factorial grid, once."""
-    box = _Box(bounds)
-    if not (isinstance(grid, int) and grid >= 2):
-        raise ValueError(f"grid must be an integer >= 2, got {grid!r}")
-    U = unit_grid(box.bounds.shape[0], grid)
-    M = {k: np.asarray(v, dtype=float) for k, v in metrics_fn(box.to_x(U)).items()}
-    return GridValues(grid=grid, U=U, metrics=M, nfev=U.shape[0])
-
-
-def _batched_nelder_mead(f_rows, U0: np.ndarray, F0: np.ndarray, scale: np.ndarray, free: np.ndarray, *,
-                         xatol: float, frtol: float, maxiter: int, face_stop: np.ndarray | None = None):
-    """Lock-step bounded Nelder-Mead from starts ``U0`` ``(S, d)`` (values ``F0``), initial step ``scale``, each in
-    the face of the box spanned by its ``free`` coordinates ``(S, d)`` (the others stay where they are).
-
-    A start with ``k`` free coordinates has a simplex of ``k + 1`` vertices (vertex ``j + 1`` steps the ``j``-th
-    free coordinate inwards); every Nelder-Mead point is an affine combination of them, so the fixed coordinates
-    never move. ``f_rows(U, rows)`` evaluates points ``U`` ``(m, d)`` in ``[0, 1]^d``, row ``i`` for start
-    ``rows[i]``. Each simplex stops when its spread in ``x`` is ``<= xatol`` or in ``f`` is ``<= frtol |f_best|``,
-    or when its best vertex reaches a face of the box along a coordinate marked in ``face_stop`` ``(S, d)`` (a
-    simplex squashed against a face crawls; the caller restarts it in that face).
-    Returns the best vertex and value of every start, the evaluations used and whether each start stopped on
-    the tolerances (rather than on a face or at ``maxiter``).
-    """
-    S, d = U0.shape
-    face_stop = np.zeros((S, d), dtype=bool) if face_stop is None else face_stop
-    nv = d + 1
-    k = free.sum(axis=1)
-    used = np.arange(nv)[None, :] <= k[:, None]  # vertices 0..k of each start
-    sign = np.where(U0 < 0.5, 1.0, -1.0)
-    sim = np.repeat(U0[:, None, :], nv, axis=1)
-    rows, cols = np.nonzero(free)
-    verts = (np.cumsum(free, axis=1) - 1)[rows, cols] + 1
-    sim[rows, verts, cols] = np.clip(U0[rows, cols] + scale[rows] * sign[rows, cols], 0.0, 1.0)
-    fs = np.full((S, nv), np.inf)  # unused vertices stay at +inf: sorted last, never touched
-    fs[:, 0] = F0
-    if rows.size:
-        fs[rows, verts] = f_rows(sim[rows, verts], rows)
-    nfev = int(rows.size)
-    active = k > 0
-    face_hit = np.zeros(S, dtype=bool)
-    for _ in range(maxiter):
-        order = np.argsort(fs, axis=1, kind="stable")
-        sim = np.take_along_axis(sim, order[..., None], axis=1)
-        fs = np.take_along_axis(fs, order, axis=1)
-        xspread = np.where(used[..., None], np.abs(sim - sim[:, :1]), 0.0).max(axis=(1, 2))
-        fspread = fs[np.arange(S), k] - fs[:, 0]  # worst used vertex minus best
-        on_face = (face_stop & ((sim[:, 0] <= 0.0) | (sim[:, 0] >= 1.0))).any(axis=1)
-        face_hit |= active & on_face
-        active &= ~((xspread <= xatol) | (fspread <= frtol * np.abs(fs[:, 0])) | on_face)
-        A = np.flatnonzero(active)
-        if A.size == 0:
-            break
-        kA = k[A]
-        below = np.arange(nv)[None, :] < kA[:, None]  # all but the worst
-        c = (sim[A] * below[..., None]).sum(axis=1) / kA[:, None]
-        xw, fw = sim[A, kA], fs[A, kA]
-        f0, fsec = fs[A, 0], fs[A, kA - 1]
-        xr = np.clip(2.0 * c - xw, 0.0, 1.0)
-        fr = f_rows(xr, A)
-        nfev += A.size
-        expand = fr < f0
-        accept_r = (fr >= f0) & (fr < fsec)
-        contract = fr >= fsec
-        outside = contract & (fr < fw)
-        # expansions and contractions in one batch
-        x2 = np.where(expand[:, None], c + 2.0 * (xr - c),
-                      np.where(outside[:, None], c + 0.5 * (xr - c), c + 0.5 * (xw - c)))
-        x2 = np.clip(x2, 0.0, 1.0)
-        need2 = expand | contract
-        f2 = np.full(A.size, np.inf)
-        if need2.any():
-            f2[need2] = f_rows(x2[need2], A[need2])
-            nfev += int(need2.sum())
-        new_x, new_f = xr.copy(), fr.copy()
-        take_e = expand & (f2 < fr)
-        new_x[take_e], new_f[take_e] = x2[take_e], f2[take_e]
-        ok_c = contract & np.where(outside, f2 <= fr, f2 < fw)
-        new_x[ok_c], new_f[ok_c] = x2[ok_c], f2[ok_c]
-        replace = expand | accept_r | ok_c
-        sim[A[replace], kA[replace]], fs[A[replace], kA[replace]] = new_x[replace], new_f[replace]
-        shrink = A[contract & ~ok_c]
-        if shrink.size:
-            sr, sv = np.nonzero(used[shrink] & (np.arange(nv)[None, :] > 0))
-            sr = shrink[sr]
-            sim[sr, sv] = sim[sr, 0] + 0.5 * (sim[sr, sv] - sim[sr, 0])
-            fs[sr, sv] = f_rows(sim[sr, sv], sr)
-            nfev += int(sr.size)
-    best = np.argmin(fs, axis=1)
-    converged = ~active & ~face_hit  # stopped by the tolerances, not by a face or maxiter
-    return sim[np.arange(S), best], fs[np.arange(S), best], nfev, converged
-
-
-def _duplicates(u: np.ndarray, fu: np.ndarray, owner: np.ndarray, alive: np.ndarray, dist: float) -> np.ndarray:
-    """Starts of ``alive`` within ``dist`` (max-norm) of a better (or equal, earlier) live start of the same
-    objective: the same basin, polished once."""
-    dup = np.zeros(len(u), dtype=bool)
-    for o in np.unique(owner):
-        idx = np.flatnonzero(alive & (owner == o))
-        idx = idx[np.argsort(fu[idx], kind="stable")]
-        kept: list[int] = []
-        for i in idx:
-            if kept and np.abs(u[kept] - u[i]).max(axis=1).min() <= dist:
-                dup[i] = True
-            else:
-                kept.append(i)
-    return dup
-
-
-def _kkt_release(f_rows, u: np.ndarray, fu: np.ndarray, fixed: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The KKT test of coordinates on a face of the box, with a line search inwards along those that fail it.
-
-    A fixed coordinate is released when a step inwards of :data:`KKT_STEPS` lowers ``f`` by more than
-    :data:`KKT_RTOL` of it; along each released coordinate the steps :data:`LINE_STEPS` are tried (one call for
-    all probes, one for all line points) and each start moves to its lowest line point. Returns the released
-    coordinates ``(S, d)``, the new points and values, and each start's distance moved (``inf``: not moved)."""
-    rows, cols = np.nonzero(fixed)
-    release = np.zeros_like(fixed)
-    u, fu = u.copy(), fu.copy()
-    moved = np.full(len(u), np.inf)
-    if rows.size == 0:
-        return release, u, fu, moved
-
-    def inwards(r, c, t):
-        pts = u[r].copy()
-        pts[np.arange(len(r)), c] = np.where(u[r, c] < 0.5, t, 1.0 - t)
-        return pts
-
-    k = len(KKT_STEPS)
-    at = np.repeat(np.arange(rows.size), k)
-    lower = (f_rows(inwards(rows[at], cols[at], np.tile(KKT_STEPS, rows.size)), rows[at])
-             < fu[rows[at]] - KKT_RTOL * np.abs(fu[rows[at]])).reshape(rows.size, k).any(axis=1)
-    rows, cols = rows[lower], cols[lower]
-    release[rows, cols] = True
-    if rows.size:
-        k = len(LINE_STEPS)
-        at = np.repeat(np.arange(rows.size), k)
-        t = np.tile(LINE_STEPS, rows.size)
-        pts = inwards(rows[at], cols[at], t)
-        f = f_rows(pts, rows[at])
-        for i in np.unique(rows):
-            mine = np.flatnonzero(rows[at] == i)
-            j = mine[np.argmin(f[mine])]
-            if f[j] < fu[i]:
-                u[i], fu[i], moved[i] = pts[j], f[j], t[j]
-    return release, u, fu, moved
 
 
 def reference_minima(
@@ -328,7 +112,7 @@ def reference_minima(
         ``{objective: ReferenceResult}``; ``nfev`` counts the grid once for every objective, plus the
         evaluations of that objective's polishing.
     """
-    box = _Box(bounds)
+    box = Box(bounds)
     d = box.bounds.shape[0]
     for name, value in (("starts", starts), ("best", best), ("refine", refine), ("maxiter", maxiter)):
         if not (isinstance(value, int) and value >= 0):
@@ -382,7 +166,7 @@ def reference_minima(
             refined[o] = P[mine[np.argsort(FP[mine], kind="stable")[:refine]]]
     start_u, start_obj = [], []
     for o, F in enumerate(grid_F):
-        idx = list(_grid_local_minima(F.reshape((G,) * d))[:starts])
+        idx = list(grid_local_minima(F.reshape((G,) * d))[:starts])
         for k in np.argsort(F, kind="stable")[:best]:
             if k not in idx:
                 idx.append(k)
@@ -414,7 +198,7 @@ def reference_minima(
         # squashed against a face crawls; the next run goes on in the face
         xatol, frtol = (FIRST_XATOL, FIRST_FRTOL) if run == 0 else (XATOL, FRTOL)
         face_stop = free[S] & (u[S] > 0.0) & (u[S] < 1.0)
-        un, fn, _, converged = _batched_nelder_mead(f_sub, u[S], fu[S], scale[S], free[S], xatol=xatol,
+        un, fn, _, converged = batched_nelder_mead(f_sub, u[S], fu[S], scale[S], free[S], xatol=xatol,
                                                     frtol=frtol, maxiter=maxiter, face_stop=face_stop)
         improved = fu[S] - fn > RESTART_RTOL * np.abs(fu[S])
         better = fn < fu[S]
@@ -430,7 +214,7 @@ def reference_minima(
         # active set: coordinates on a face stay there, unless a small step inwards lowers f (once per
         # coordinate: one that a run brings back to its face after that stays there)
         on_face = (u[S] <= 0.0) | (u[S] >= 1.0)
-        release, u[S], fu[S], moved = _kkt_release(f_sub, u[S], fu[S], on_face & (n_released[S] < MAX_RELEASES))
+        release, u[S], fu[S], moved = kkt_release(f_sub, u[S], fu[S], on_face & (n_released[S] < MAX_RELEASES))
         new_free = ~on_face | release
         n_released[S] += release
         changed = (new_free != free[S]).any(axis=1)
@@ -444,7 +228,7 @@ def reference_minima(
         best_of = np.array([fu[owner == o].min() for o in range(len(names))])
         still &= ~(settled & (fu > best_of[owner] + margin * np.abs(best_of[owner])))
         if run == 0:
-            still &= ~_duplicates(u, fu, owner, still, DUPLICATE_DIST)
+            still &= ~duplicate_starts(u, fu, owner, still, DUPLICATE_DIST)
         # next simplex: ten times smaller; on a new face, a tenth of a cell; after a move off a face, no larger
         # than the distance moved (a larger one would clip back onto the face)
         scale[S] = np.where(changed, np.maximum(scale[S], 0.1 / (G - 1)), np.maximum(scale[S] * 0.1, 1e-6))
@@ -470,207 +254,18 @@ def reference_minimum(
     best: int = 4,
     x0: np.ndarray | None = None,
     method: str = "batched",
-    maxfev: int = 3000,
     progress: Callable[[str], None] | None = None,
 ) -> ReferenceResult:
-    """Deterministic global minimum of a batched ``f: (n, d) -> (n,)`` over the box ``bounds`` ``(d, 2)``.
+    """Deterministic global minimum of a batched ``f: (n, d) -> (n,)`` over the box ``bounds`` ``(d, 2)``:
+    :func:`reference_minima` with one objective. ``method`` is ``"batched"`` (the one method; solver version 1,
+    ``"legacy"``, is gone).
 
-    ``method="batched"`` (default) is :func:`reference_minima` with one objective; ``"legacy"`` is solver
-    version 1 (``maxfev`` Nelder-Mead evaluations per restart, ``best`` and ``x0`` not supported).
-    """
-    if method == "legacy":
-        if x0 is not None:
-            raise ValueError("x0 (warm starts) is not supported by method='legacy'")
-        return _legacy_reference_minimum(f, bounds, grid=grid, starts=starts, maxfev=maxfev, progress=progress)
+    Raises ``ValueError`` for another ``method`` and as :func:`reference_minima`."""
     if method != "batched":
-        raise ValueError(f"method must be 'batched' or 'legacy', got {method!r}")
+        raise ValueError(f"method must be 'batched', got {method!r}")
     res = reference_minima(lambda X: {"f": f(X)}, {"f": lambda m: m["f"]}, bounds, grid=grid, starts=starts,
                            best=best, x0=x0, progress=progress)
     return res["f"]
-
-
-def _legacy_reference_minimum(
-    f: Callable[[np.ndarray], np.ndarray],
-    bounds: np.ndarray,
-    *,
-    grid: int = 11,
-    starts: int = 4,
-    maxfev: int = 3000,
-    progress: Callable[[str], None] | None = None,
-) -> ReferenceResult:
-    """Solver version 1 (per-objective grid, one Nelder-Mead start at a time), kept for benchmarks."""
-    bounds = np.asarray(bounds, dtype=float)
-    d = bounds.shape[0]
-
-    def to_x(u: np.ndarray) -> np.ndarray:
-        return unit_to_box(u, bounds)
-
-    U = unit_grid(d, grid)
-    F = np.asarray(f(to_x(U)), dtype=float)
-    nfev = U.shape[0]
-    minima = _grid_local_minima(F.reshape((grid,) * d))[:starts]
-
-    def f1(u: np.ndarray) -> float:
-        return float(f(to_x(u)[None, :])[0])
-
-    from scipy.optimize import minimize  # here, not at import: `import qcar_gym` stays light (qcar evaluate)
-
-    polished = []
-    step = 1.0 / (grid - 1)
-    for i, k in enumerate(minima):
-        u, fu = U[k].copy(), float(F[k])
-        scale = step
-        for _ in range(8):
-            simplex = np.vstack([u] + [np.clip(u + scale * e * (1 if u[j] < 0.5 else -1), 0, 1)
-                                       for j, e in enumerate(np.eye(d))])
-            res = minimize(
-                f1, u, method="Nelder-Mead", bounds=[(0.0, 1.0)] * d,
-                options=dict(initial_simplex=simplex, xatol=1e-12, fatol=0.0, maxfev=maxfev),
-            )
-            nfev += res.nfev
-            improved = fu - res.fun > 1e-14 * abs(fu)
-            if res.fun < fu:
-                u, fu = np.clip(res.x, 0, 1), float(res.fun)
-            if not improved:
-                break
-            scale = max(scale * 0.1, 1e-6)
-        polished.append((to_x(u), fu))
-        if progress is not None:
-            progress(f"start {i + 1}/{len(minima)}: f = {fu:.10g}")
-    x, fun = min(polished, key=lambda p: p[1])
-    return ReferenceResult(x=x, fun=fun, nfev=nfev, starts=polished)
-
-
-#: Version of :func:`constrained_reference_minimum` (part of the ride problem's fingerprint). 2: a 9^4 grid (was
-#: 11^4: the same feasibility and optima, to 3e-11, at the 150 shipped and 240 random ride conditions) and answers
-#: feasible with a margin (:data:`FEASIBILITY_MARGIN`).
-CONSTRAINED_SOLVER_VERSION = 2
-
-#: Every constraint of a constrained reference optimum satisfies ``g <= -FEASIBILITY_MARGIN`` (the ride problem's
-#: ``g`` are relative: ``rms / limit - 1``). An optimum on a constraint's boundary then stays feasible when another
-#: CPU or BLAS build recomputes it (measured: +6e-15 on the boundary); the objective pays about 1e-12 relative.
-FEASIBILITY_MARGIN = 1e-12
-
-
-#: Grid points per axis of :func:`constrained_reference_minimum` (version 2).
-CONSTRAINED_SOLVER_GRID = 9
-
-
-def constrained_reference_minimum(
-    fg: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-    bounds: np.ndarray,
-    *,
-    grid: int = CONSTRAINED_SOLVER_GRID,
-    starts: int = 4,
-    step: float = 1e-6,
-    maxiter: int = 200,
-) -> ReferenceResult:
-    """Deterministic best FEASIBLE design of a smooth batched objective under smooth constraints in a box.
-
-    ``fg(X) -> (f (n,), g (n, k))``, ``g <= 0`` feasible; here "feasible" means ``g <= -FEASIBILITY_MARGIN``
-    (:data:`FEASIBILITY_MARGIN`, 1e-12), so that the answer stays feasible under another machine's rounding.
-    Method (no randomness): evaluate a full-factorial ``grid**d`` grid in normalised coordinates; among its FEASIBLE
-    points take the local minima (no worse than any feasible neighbour, infeasible neighbours count as worse), best
-    first; polish the best ``starts`` of them with SLSQP (objective scaled by its start value, gradients by central
-    differences of ``step`` in normalised coordinates, each stencil one batched call of ``fg``). A polished point
-    that ends outside the feasible set by rounding (an active constraint met to ~1e-12) is pulled back along the
-    segment to its feasible start by bisection, so the answer is always feasible. The best polished point is the
-    answer.
-
-    Raises ``ValueError`` when no grid point is feasible.
-    """
-    from scipy.optimize import minimize as _minimize
-
-    bounds = np.asarray(bounds, dtype=float)
-    d = bounds.shape[0]
-
-    def to_x(u: np.ndarray) -> np.ndarray:
-        return unit_to_box(u, bounds)
-
-    U = unit_grid(d, grid)
-    F, Gc = fg(to_x(U))
-    F, Gc = np.asarray(F, dtype=float), np.asarray(Gc, dtype=float).reshape(U.shape[0], -1)
-    nfev = U.shape[0]
-    margin = FEASIBILITY_MARGIN
-    feasible = (Gc <= -margin).all(axis=1)
-    if not feasible.any():
-        raise ValueError(f"no feasible design on the {grid}^{d} grid of the box {bounds.tolist()}: every design "
-                         f"violates a constraint (least total violation {float(np.maximum(Gc, 0).sum(1).min())!r})")
-    Fm = np.where(feasible, F, np.inf)
-    minima = _grid_local_minima(Fm.reshape((grid,) * d))
-    minima = minima[np.isfinite(Fm[minima])][:starts]
-
-    cache: dict[bytes, tuple[float, np.ndarray, np.ndarray, np.ndarray]] = {}
-
-    def stencil(u: np.ndarray):
-        nonlocal nfev
-        key = np.asarray(u, dtype=float).tobytes()
-        if key not in cache:
-            u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-            up = np.clip(u + step * np.eye(d), 0.0, 1.0)
-            dn = np.clip(u - step * np.eye(d), 0.0, 1.0)
-            f, g = fg(to_x(np.vstack([u[None], up, dn])))
-            f, g = np.asarray(f, dtype=float), np.asarray(g, dtype=float).reshape(2 * d + 1, -1)
-            nfev += 2 * d + 1
-            h = (np.diag(up) - np.diag(dn))[:, None]
-            cache.clear()  # SLSQP asks for f, g and their gradients at one point at a time
-            cache[key] = (f[0], (f[1:d + 1] - f[d + 1:]) / h[:, 0], g[0], ((g[1:d + 1] - g[d + 1:]) / h).T)
-        return cache[key]
-
-    polished = []
-    for k in minima:
-        u0 = U[k].copy()
-        scale = abs(float(F[k])) or 1.0
-        res = _minimize(
-            lambda u: stencil(u)[0] / scale, u0, jac=lambda u: stencil(u)[1] / scale, method="SLSQP",
-            bounds=[(0.0, 1.0)] * d,
-            constraints=[{"type": "ineq", "fun": lambda u: -stencil(u)[2] - margin,
-                          "jac": lambda u: -stencil(u)[3]}],
-            options=dict(ftol=1e-15, maxiter=maxiter),
-        )
-        u = np.clip(res.x, 0.0, 1.0)
-        f, g = fg(to_x(u)[None])
-        nfev += 1
-        fu, gu = float(np.asarray(f)[0]), np.asarray(g, dtype=float).ravel()
-        if not (gu <= -margin).all():
-            # bisection on the segment u0 (feasible) -> u: keep the feasible end
-            a, b = 0.0, 1.0
-            for _ in range(60):
-                mid = 0.5 * (a + b)
-                fm, gm = fg(to_x(u0 + mid * (u - u0))[None])
-                nfev += 1
-                if (np.asarray(gm) <= -margin).all():
-                    a = mid
-                else:
-                    b = mid
-            u = u0 + a * (u - u0)
-            f, g = fg(to_x(u)[None])
-            nfev += 1
-            fu = float(np.asarray(f)[0])
-        if fu > float(F[k]):  # never worse than the feasible grid point it started from
-            u, fu = u0, float(F[k])
-        polished.append((to_x(u), fu))
-    x, fun = min(polished, key=lambda p: p[1])
-    return ReferenceResult(x=x, fun=fun, nfev=nfev, starts=polished)
-
-
-def constrained_metric_minimum(
-    metrics_fn: Callable[[np.ndarray], Metrics],
-    key: str,
-    constraint_names: tuple[str, ...],
-    bounds: np.ndarray,
-    **kwargs,
-) -> ReferenceResult:
-    """:func:`constrained_reference_minimum` of metric ``key`` of a batched ``metrics_fn(X) -> {name: (n,)}``
-    under its metrics ``constraint_names`` as ``g`` (``<= 0`` feasible; with none, one always-feasible column)."""
-    k = len(constraint_names)
-
-    def fg(X):
-        m = metrics_fn(X)
-        g = np.column_stack([m[c] for c in constraint_names]) if k else np.full((m[key].size, 1), -1.0)
-        return m[key], g
-
-    return constrained_reference_minimum(fg, bounds, **kwargs)
 
 
 def memoised_reference(memo: dict[str, dict[str, ReferenceResult]], problem, key: str) -> ReferenceResult:
@@ -679,3 +274,11 @@ def memoised_reference(memo: dict[str, dict[str, ReferenceResult]], problem, key
     if key not in known:
         known[key] = problem.solve_reference(key)
     return known[key]
+
+
+__all__ = ["CONSTRAINED_SOLVER_GRID", "CONSTRAINED_SOLVER_VERSION", "DUPLICATE_DIST", "FEASIBILITY_MARGIN",
+           "FIRST_FRTOL", "FIRST_SETTLED_MARGIN", "FIRST_XATOL", "FRTOL", "GridValues", "KKT_RTOL", "KKT_STEPS",
+           "LINE_STEPS", "MAX_RELEASES", "MAX_RUNS", "Metrics", "ReferenceResult", "RESTART_RTOL", "SETTLED_MARGIN",
+           "SNAP", "SOLVER_VERSION", "XATOL", "constrained_metric_minimum", "constrained_reference_minimum",
+           "grid_local_minima", "grid_values", "memoised_reference", "reference_minima", "reference_minimum",
+           "unit_grid", "unit_to_box"]
