@@ -55,6 +55,7 @@ _HALF = [(i, 1.0 if q == c else 2.0) for i, q in enumerate(_QUAD) if q <= (c := 
 _HALF_I = np.array([i for i, _ in _HALF])
 _HALF_W = _QUAD_W[_HALF_I] * np.array([f for _, f in _HALF])
 _SWAP = np.array([1, 0, 3, 2])  # (re, im) of two complex numbers -> (im, re)
+_SYM = np.array([_PAIRS.index((min(i, j), max(i, j))) for i in range(8) for j in range(8)])  # (i, j) -> pair
 
 
 def _exp_integral_of(em1: np.ndarray, S: np.ndarray, T: float, slow_floor: float) -> np.ndarray:
@@ -88,10 +89,10 @@ def _expm1_complex(z: np.ndarray, out: np.ndarray | None = None, ws: Workspace =
 
 
 def _sum_exp(S: np.ndarray, num: np.ndarray, dt: float, n_samples: int, slow_floor: float,
-             out: np.ndarray, ws: Workspace = FRESH) -> np.ndarray:
+             out: np.ndarray, den: np.ndarray) -> np.ndarray:
     """``sum_{k=0}^{K-1} exp(S k dt) = (exp(S K dt) - 1) / (exp(S dt) - 1)`` given ``exp(S K dt) - 1`` (``num``,
-    overwritten), into ``out`` (``slow_floor`` a lower bound of ``|Re S|``, as :func:`_exp_integral_of`)."""
-    den = _expm1_complex(np.multiply(S, dt, out=out), out=ws.get("sum_exp.den", S.shape, complex), ws=ws)
+    overwritten) and ``exp(S dt) - 1`` (``den``, :func:`_expm1_complex`), into ``out`` (``slow_floor`` a lower
+    bound of ``|Re S|``, as :func:`_exp_integral_of`)."""
     if slow_floor * dt * n_samples < 1.0 + 1e-9:
         small = np.abs(S) * dt * n_samples < 1.0
         if small.any():
@@ -163,18 +164,29 @@ def _step_metrics_chunk(params: Params, X: np.ndarray, h: float | None, m: np.nd
     r_at = r[:, 0]
     eT = np.exp(np.multiply(lam, T, out=ws.get("step.eT", (n, 8), complex)), out=ws.get("step.eT", (n, 8), complex))
     mu = np.exp(np.multiply(lam, dt, out=c8), out=c8)
-    S2 = np.add(lam[:, :, None], lam[:, None, :], out=ws.get("step.S2", (n, 8, 8), complex))
-    r88 = ws.get("step.r88", (n, 8, 8))
-    eT2 = cmul(eT[:, :, None], eT[:, None, :], out=ws.get("step.eT2", (n, 8, 8), complex), tmp=r88)
+    # The (i, j) kernels are symmetric to the last bit (lam_i + lam_j, and cmul's products and sum, commute):
+    # computed on the 36 pairs i <= j, then spread over the 8 x 8 grid
+    c36a, c36b = ws.get("step.c36a", (n, 36), complex), ws.get("step.c36b", (n, 36), complex)
+    S36 = np.add(np.take(lam, _PAIR_I, axis=1, out=c36a), np.take(lam, _PAIR_J, axis=1, out=c36b),
+                 out=ws.get("step.S36", (n, 36), complex))
+    eT36 = cmul(np.take(eT, _PAIR_I, axis=1, out=c36a), np.take(eT, _PAIR_J, axis=1, out=c36b),
+                out=ws.get("step.eT36", (n, 36), complex), tmp=ws.get("step.r36", (n, 36)))
     n_samples = params.n_steps + 1
     # int_0^T y^2 for the four outputs and sum_k a_t(t_k)^2 (samples to t = T: K = n_steps + 1 terms, and
     # exp(S K dt) = exp(S T) mu_i mu_j): Re sum_ij r_i r_j kernel_ij, in real arithmetic, row by row
     kernels = ws.get("step.kernels", (n, 2, 8, 8), complex)
-    _exp_integral_of(np.subtract(eT2, 1.0, out=kernels[:, 0]), S2, T, 2.0 * slow)
+    pair36 = ws.get("step.pair36", (n, 2, 36), complex)  # the integral's kernel, exp(S dt) - 1
+    _exp_integral_of(np.subtract(eT36, 1.0, out=pair36[:, 0]), S36, T, 2.0 * slow)
+    _expm1_complex(np.multiply(S36, dt, out=c36a), out=pair36[:, 1], ws=ws)
+    grid = np.take(pair36, _SYM, axis=2, out=ws.get("step.grid", (n, 2, 64), complex)).reshape(n, 2, 8, 8)
+    kernels[:, 0] = grid[:, 0]
+    eT2 = np.take(eT36, _SYM, axis=1, out=ws.get("step.eT2", (n, 64), complex)).reshape(n, 8, 8)
+    r88 = ws.get("step.r88", (n, 8, 8))
     c88 = ws.get("step.c88", (n, 8, 8), complex)
     eSK = cmul(cmul(eT2, mu[:, :, None], out=c88, tmp=r88), mu[:, None, :], out=eT2, tmp=r88)
     eSK -= 1.0
-    _sum_exp(S2, eSK, dt, n_samples, 2.0 * slow, kernels[:, 1], ws)
+    _sum_exp(np.take(S36, _SYM, axis=1, out=c88.reshape(n, 64)).reshape(n, 8, 8), eSK, dt, n_samples, 2.0 * slow,
+             kernels[:, 1], grid[:, 1])
     r4 = ws.get("step.r4888", (n, 4, 8, 8))
     rr = cmul(r[:, :, :, None], r[:, :, None, :], out=ws.get("step.rr", (n, 4, 8, 8), complex), tmp=r4)
     terms = ws.get("step.terms", (n, 5, 8, 8))
