@@ -238,3 +238,17 @@ def test_ride_reference_solve_is_unchanged(base, rtol):
                                                 "road_kwargs": {"road_class": "C", "speed": 20.0, "seed": 1}})])
 def test_road_reference_solves_are_unchanged_slow(base, rtol, label, kw):
     _check_reference(base, label, "paper", kw, SIX, rtol)
+
+
+def test_results_are_not_views_of_the_kept_buffers():
+    """The evaluators keep their scratch arrays per thread from call to call: what one call returned must not
+    change when the next call reuses those buffers."""
+    p = make_params(T=1.0)
+    z_r = _roads(p)["bump"]
+    X1, X2 = _designs(300, 81), _designs(300, 82)
+    for fn in (lambda X: step_metrics(p, X), lambda X: road_metrics(p, X, z_r), lambda X: st.unit_variances(p, X)):
+        first = fn(X1)
+        kept = {k: v.copy() for k, v in first.items()}
+        fn(X2)
+        for k in kept:
+            np.testing.assert_array_equal(first[k], kept[k], err_msg=k)

@@ -183,7 +183,8 @@ def main() -> None:
                 line = f"{what:5s} {level:7s} n={n:>7d}  " + " | ".join(cells)
                 if "base" in res:
                     b, t = res["base"], res["this"]
-                    line += f" | x{(b['user'] + b['sys']) / b['designs'] / ((t['user'] + t['sys']) / t['designs']):.2f}"
+                    speedup = (b["user"] + b["sys"]) / b["designs"] / ((t["user"] + t["sys"]) / t["designs"])
+                    line += f" | x{speedup:.2f}"
                 if "eig_cpu" in res["this"]:
                     e = res["this"]
                     line += f" | eigvals floor {e['designs'] / e['eig_cpu']:.0f}/s"
@@ -191,8 +192,8 @@ def main() -> None:
     if "refs" in only:
         for name in REFERENCES:
             res = best(trees, ["reference", name], args.repeat)
-            cells = [f"{label}: {r['user'] + r['sys']:6.2f} CPU-s (sys {r['sys']:.2f}, rss {r['maxrss_kb'] / 1024:.0f}MB)"
-                     for label, r in res.items()]
+            cells = [f"{label}: {r['user'] + r['sys']:6.2f} CPU-s (sys {r['sys']:.2f}, "
+                     f"rss {r['maxrss_kb'] / 1024:.0f}MB)" for label, r in res.items()]
             line = f"reference {name:28s} " + " | ".join(cells)
             if "base" in res:
                 b, t = res["base"], res["this"]

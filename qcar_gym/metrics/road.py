@@ -16,16 +16,19 @@ It is evaluated in blocks of ``B`` samples, so that nearly all the work is a few
 * every output ``y = Re sum_m c_m xi_m + D u`` is then, block by block, ``y_b = Wu u_b + Wp P_b`` with ``Wu``
   the lower-triangular Toeplitz matrix of the output's real Markov parameters and ``Wp`` the real form of
   ``c_m mu_m^i`` acting on ``P_b = (Re p_b, Im p_b)``;
-* the head acceleration is formed sample by sample (its peak and fourth power need the samples); the other
-  three outputs enter the metrics only through ``sum_k y_k^2``, which is summed over blocks without forming
-  them: ``sum_b |Wu u_b + Wp P_b|^2 = tr(Wu Cuu Wu^T) + 2 tr(Wu Cup Wp^T) + tr(Wp Cpp Wp^T)`` with the road's
-  own ``Cuu = sum_b u_b u_b^T`` and two small per-design sums ``Cup``, ``Cpp``; the padding past the road's
-  end is taken off exactly.
+* the head acceleration is formed sample by sample (its peak and fourth power need the samples): the Toeplitz
+  parts of every design of a chunk in one product of their Markov parameters with the road's lagged samples
+  (``u[bB + i - j]``, ``j <= i``), then each design's pre-state part; the other three outputs enter the metrics
+  only through ``sum_k y_k^2``, which is summed over blocks without forming them:
+  ``sum_b |Wu u_b + Wp P_b|^2 = tr(Wu Cuu Wu^T) + 2 tr(Wu Cup Wp^T) + tr(Wp Cpp Wp^T)`` with the road's
+  own ``Cuu = sum_b u_b u_b^T`` (``tr(Wu Cuu Wu^T) = g^T H g``, ``H`` the road's) and two small per-design sums
+  ``Cup``, ``Cpp``; the padding past the road's end is taken off exactly.
 
 Outputs: head and sprung accelerations ``a_t, a_s`` (no feed-through), suspension and tyre deflections;
 the metrics are the trapezoid formulas of :mod:`qcar_gym.metrics.definitions` on those samples. Every design is computed
 from its own row only (no quantity mixes designs: the products shared by a chunk multiply the road by each
-design's own columns), so a design's metrics do not depend on its batch neighbours. Designs with an
+design's own columns), so a design's metrics do not depend on its batch neighbours (beyond the last bits: BLAS
+picks its kernels by the shapes, and a chunk pads every design to its largest number of upper modes). Designs with an
 ill-conditioned eigenvalue use ``simulate``. Large batches go in chunks of :data:`CHUNK` designs whose block
 states live in buffers reused from chunk to chunk (:class:`~qcar_gym.model.workspace.Workspace`).
 """
@@ -43,7 +46,7 @@ from qcar_gym.model.modes import modes, upper_modes
 from qcar_gym.model.params import Params
 from qcar_gym.model.simulate import simulate
 from qcar_gym.model.state_space import IS, IT, IU
-from qcar_gym.model.workspace import Workspace
+from qcar_gym.model.workspace import Workspace, thread_workspace
 
 _BLOCK = 16  # samples per block: the Toeplitz product costs ~B flops a sample, the block recursion ~1/B
 #: Designs per chunk: modal decomposition and block recursion (the recursion's 313 steps are shared by a chunk).
@@ -235,7 +238,7 @@ def road_metrics(params: Params, X: np.ndarray, z_r: np.ndarray, m: np.ndarray |
         raise ValueError(f"z_r must have one value per sample, shape {params.t.shape}, got {z_r.shape}")
     lift = _lift_cached(np.ascontiguousarray(z_r).tobytes(), _BLOCK)
     n = X.shape[0]
-    ws = Workspace()
+    ws = thread_workspace("road")  # block states and series, reused from chunk to chunk and call to call
     out = None
     for i in range(0, n, CHUNK):
         Xc = X[i : i + CHUNK]

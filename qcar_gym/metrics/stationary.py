@@ -23,7 +23,8 @@ filter pole costs no accuracy. Designs whose eigenvectors are ill-conditioned (n
 system (:func:`lyapunov_metrics`, also the tests' independent check).
 
 Each design's numbers come from its own rows only (no reduction across the batch): they do not depend on its
-batch neighbours.
+batch neighbours, to the last bit. Large batches go in chunks of :data:`CHUNK` designs (one modal decomposition
+each) and blocks of 1 024 (the ``(designs, 8, 8)`` covariances, in reused buffers).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from qcar_gym.model.state_space import IP, IS, IT, IU, as_designs, first_order_m
 from qcar_gym.model.modes import COND_LIMIT, modes
 from qcar_gym.model.params import Params
 from qcar_gym.model.roads import ISO8608_GD0
-from qcar_gym.model.workspace import FRESH, Workspace
+from qcar_gym.model.workspace import FRESH, Workspace, thread_workspace
 
 #: ISO 8608 reference spatial frequency [cycle/m].
 N0 = 0.1
@@ -86,6 +87,7 @@ def _wk_kernel(lam: np.ndarray) -> np.ndarray:
     return (_WK_COEF / (_WK_CONJ_POLES + lam[..., None])).sum(axis=-1)
 
 
+_KEEP_FROM = 32  # blocks from this size use the kept workspace (below: plain arrays, fewer steps)
 _BLOCK = 1024  # designs per block of the (designs, 8, 8) modal covariances (arrays reused block to block)
 
 
@@ -100,7 +102,7 @@ def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None,
     for i in range(0, n, _BLOCK):
         j = min(i + _BLOCK, n)
         _block_variances(params, md.lam[i:j], md.v[i:j], md.den[i:j], {k: v[i:j] for k, v in out.items()},
-                         ws if n > _BLOCK else FRESH)
+                         ws if n >= _KEEP_FROM else FRESH)
     return out, md.cond.max(axis=1)
 
 
@@ -211,7 +213,7 @@ def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -
     of :data:`CHUNK` designs."""
     X = np.asarray(X, dtype=float)
     n = X.shape[0]
-    ws = Workspace()  # the blocks' arrays, reused from block to block and chunk to chunk
+    ws = thread_workspace("stationary")  # the blocks' arrays, reused block to block, chunk to chunk, call to call
     if n <= CHUNK:
         var, cond = _modal_variances(params, X, m, ws)
     else:

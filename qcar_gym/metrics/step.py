@@ -8,15 +8,19 @@ so every output used by the metrics is a sum of modes ``y(t) = sum_i r_i exp(lam
 * ``int_0^T a^4 dt`` likewise over the 330 multisets ``i<=j<=k<=l`` with multinomial weights  (VDV)
 * ``sum_k a(t_k)^2`` as a geometric series in ``exp((lam_i+lam_j) dt)``  (CF's RMS over the samples)
 * ``max_k |a(t_k)|`` by evaluating the samples in blocks and stopping once the envelope
-  ``sum_i |r_i| |exp(lam_i t_k)|`` (an upper bound on every later sample) is below the running maximum.
+  ``sum_i |r_i| |exp(lam_i t_k)|`` (an upper bound on every later sample) is below the running maximum
+  (:func:`qcar_gym.metrics.peak.sampled_peak`).
 
 Designs with an ill-conditioned eigenvalue (near-repeated modes, where modal sums lose digits) are
 evaluated instead on the exact sampled response (:func:`qcar_gym.model.simulate.simulate`), so the result is exact
 either way.
 
-Every design is computed from its own row by the same operations whatever its batch (the peak search and the
-fourth-power integral group the rows by their own mode pattern), so its numbers do not depend on its neighbours,
-to the last bit. Large batches go in chunks of :data:`CHUNK` designs.
+Every design is computed from its own row by the same operations whatever its batch (complex products in real
+arithmetic, sums along contiguous rows, the fourth-power integral's terms chosen by the row's own mode pattern),
+so its numbers do not depend on its neighbours, to the last bit. The integrals' arithmetic is that of the first
+version of this module, operation for operation (the fourth power's modal sum cancels heavily: a last-bit change
+of its inputs moved VDV by up to 1e-11), so the numbers are those it gave. Large batches go in chunks of
+:data:`CHUNK` designs whose arrays live in one :class:`~qcar_gym.model.workspace.Workspace`.
 """
 
 from __future__ import annotations
@@ -34,11 +38,12 @@ from qcar_gym.model.params import Params
 from qcar_gym.model.roads import StepRoad
 from qcar_gym.model.simulate import simulate
 from qcar_gym.model.state_space import IS, IT, IU
-from qcar_gym.model.workspace import FRESH, Workspace
+from qcar_gym.model.workspace import FRESH, Workspace, thread_workspace
 
 #: Designs per chunk of a large batch (the (designs, 4, 8, 8) quadratic forms stay about 1 MB).
 CHUNK = 256
-_VDV_ROWS = 128  # designs per block of the fourth-power integral: its (rows, 4, 170) temporaries stay in cache
+_KEEP_FROM = 32  # batches from this size keep their arrays in the thread's workspace (below: plain arrays)
+_VDV_ROWS = 64  # designs per block of the fourth-power integral: its (rows, 170, 4) arrays stay in cache
 
 # a^4 = sum over multisets i<=j<=k<=l of 8 modes, with multinomial weights; each multiset is written as a
 # product of two pairs (i, j), (k, l) so one complex product per term builds its coefficient.
@@ -124,9 +129,10 @@ def step_metrics(params: Params, X: np.ndarray, h: float | None = None, m: np.nd
     """
     X = np.atleast_2d(X)
     n = X.shape[0]
-    if n <= CHUNK:  # one chunk (the reference solver's small batches): nothing to join or to keep
-        return _step_metrics_chunk(params, X, h, m, vdv, FRESH)
-    ws = Workspace()  # the chunks' arrays, reused from chunk to chunk
+    # the chunks' arrays, reused from chunk to chunk and call to call (tiny batches: fresh, fewer steps)
+    ws = FRESH if n < _KEEP_FROM else thread_workspace("step")
+    if n <= CHUNK:  # one chunk (the reference solver's small batches): nothing to join
+        return _step_metrics_chunk(params, X, h, m, vdv, ws)
     out = None
     for i in range(0, n, CHUNK):
         part = _step_metrics_chunk(params, X[i : i + CHUNK], h, None if m is None else m[i : i + CHUNK], vdv, ws)
@@ -218,7 +224,8 @@ def _vdv(r_at: np.ndarray, lam: np.ndarray, eT: np.ndarray, T: float, slow: floa
     # int a^4: pairs first (36), then products of two pairs (330 multisets), in real arithmetic on the real and
     # imaginary parts (batch-independent like cmul, and no complex BLAS call: see _row_sums)
     pairs = ws.get("vdv.pairs", (n, 36, 2), complex)  # per pair: (coefficient, exponential)
-    c36a, c36b, r36 = ws.get("vdv.c36a", (n, 36), complex), ws.get("vdv.c36b", (n, 36), complex), ws.get("vdv.r36", (n, 36))
+    c36a, c36b = ws.get("vdv.c36a", (n, 36), complex), ws.get("vdv.c36b", (n, 36), complex)
+    r36 = ws.get("vdv.r36", (n, 36))
     cmul(np.take(r_at, _PAIR_I, axis=1, out=c36a), np.take(r_at, _PAIR_J, axis=1, out=c36b), out=pairs[..., 0], tmp=r36)
     cmul(np.take(eT, _PAIR_I, axis=1, out=c36a), np.take(eT, _PAIR_J, axis=1, out=c36b), out=pairs[..., 1], tmp=r36)
     packed = pairs.view(float)  # (n, 36, 4): coefficient re, im, exponential re, im

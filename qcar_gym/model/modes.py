@@ -124,7 +124,8 @@ def modes(params: Params, X: np.ndarray, m: np.ndarray | None = None, *, ws: Wor
     n = X.shape[0]
     M = mass_vector(params, m)  # (4,) or (n, 4)
     KC = chain_matrices(params, X, out=ws.get("modes.KC", (n, 4, 2, 4)))  # K and C side by side
-    lam = eigenvalues(chain_state_matrix(M, KC, out=ws.get("modes.A", (n, 8, 8))), out=ws.get("modes.lam", (n, 8), complex))
+    A = chain_state_matrix(M, KC, out=ws.get("modes.A", (n, 8, 8)))
+    lam = eigenvalues(A, out=ws.get("modes.lam", (n, 8), complex))
     # Q(lam) = lam^2 M + lam C + K: its diagonal and upper off-diagonal entries (symmetric) of rows 0..2, the
     # products and sums in the order ((lam^2 M) + lam C) + K
     # (the real coefficients as complex numbers with zero imaginary parts: numpy would convert them operation by

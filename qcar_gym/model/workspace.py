@@ -9,6 +9,7 @@ call instead: the first chunk allocates it, the next ones write into the same me
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -36,5 +37,25 @@ class Workspace:
 #: A workspace that keeps nothing (every array fresh).
 FRESH = Workspace(keep=False)
 
+_LOCAL = threading.local()
 
-__all__ = ["FRESH", "Workspace"]
+
+def thread_workspace(name: str) -> Workspace:
+    """This thread's workspace ``name``, kept for the life of the thread: an evaluator's buffers are then reused
+    from call to call as well as from chunk to chunk (each evaluator keeps a few to a few tens of MB; see
+    :func:`release_workspaces`). Only for code that returns no view into its buffers and does not reenter."""
+    spaces = getattr(_LOCAL, "spaces", None)
+    if spaces is None:
+        spaces = _LOCAL.spaces = {}
+    ws = spaces.get(name)
+    if ws is None:
+        ws = spaces[name] = Workspace()
+    return ws
+
+
+def release_workspaces() -> None:
+    """Free this thread's kept workspaces (:func:`thread_workspace`); the next calls allocate them again."""
+    _LOCAL.spaces = {}
+
+
+__all__ = ["FRESH", "Workspace", "release_workspaces", "thread_workspace"]
