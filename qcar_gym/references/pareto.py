@@ -47,7 +47,7 @@ import numpy as np
 
 from qcar_gym.references.dominance import nondominated_mask
 from qcar_gym.references.front_coverage import fill_gaps
-from qcar_gym.references.solver import _grid_local_minima, reference_minimum, unit_grid, unit_to_box
+from qcar_gym.references.solver import grid_local_minima, reference_minimum, unit_grid, unit_to_box
 
 #: Version of the front method; part of every cache key (bump when the method changes).
 FRONT_VERSION = 3
@@ -251,7 +251,7 @@ def epsilon_front(F: Callable[[np.ndarray], np.ndarray], bounds, *, pair: Sequen
 
     def grid_starts(obj, mask):
         masked = np.where(mask, FG[:, obj], np.inf)
-        minima = [k for k in _grid_local_minima(masked.reshape((options.grid,) * d)) if np.isfinite(masked[k])]
+        minima = [k for k in grid_local_minima(masked.reshape((options.grid,) * d)) if np.isfinite(masked[k])]
         return G[minima[: options.starts]].reshape(-1, d)
 
     # 1. anchors: each objective's minimum over the (feasible) box
