@@ -130,7 +130,7 @@ def test_the_wheels_commands_run(installed):
     _, _, scratch = installed
     out = qcar(installed, "--version")
     assert out.returncode == 0 and "qcar-gym" in out.stdout + out.stderr
-    out = qcar(installed, "evaluate", "2500", "300", "12000", "1500", "--problem", "ride")
+    out = qcar(installed, "evaluate", "2500", "300", "12000", "1400", "--problem", "ride")
     assert out.returncode == 0, out.stderr
     assert "AW_seat" in out.stdout and "feasible" in out.stdout
     out = qcar(installed, "reproduce", "--out", "paper")
@@ -147,7 +147,7 @@ def test_a_bench_from_the_wheel_uses_the_shipped_data(installed):
         '[[problems]]\nobjective = "HA"\n[[problems]]\nproblem = "ride"\nobjective = "AW_seat"\n'
         '[[optimizers]]\nname = "random"\n'
         '[[amortised]]\nname = "abc"\nproblem = "ride"\ntest_size = 2\nbudget = 40\nmethods = ["dataset"]\n'
-        'dataset_sizes = [1]\n')
+        'dataset_sizes = [1, 4]\n')
     out = qcar(installed, "bench", "--config", "tiny.toml", "--jobs", "1", "--no-progress", "--no-figures")
     assert out.returncode == 0, out.stderr + out.stdout
     assert (scratch / "tiny" / "summary.csv").is_file() and (scratch / "tiny" / "report.md").is_file()

@@ -51,6 +51,9 @@ from typing import Any
 
 from experiments.config.amortised import AmortisedSpec, parse_amortised
 from experiments.config.control import embedded_control, embedded_to_dict
+
+#: The table of a single-objective config that adds an RL control run (:mod:`experiments.config.control`).
+CONTROL_TABLE = "control"
 from experiments.config.common import NO_ENTRIES, Table, check_keys, check_label, freeze, positive_int, read_toml, thaw
 from experiments.config.optimizer import OptimizerSpec, check_optimizer, parse_optimizer
 from experiments.infra.labels import as_label
@@ -206,10 +209,10 @@ def config_from_dict(data: dict, *, check_methods: bool = True) -> ExperimentCon
         raise ValueError(f"experiment.name must be a string, got {name!r}")
     problems = tuple(parse_problem(i, t) for i, t in enumerate(lists["problems"]))
     out = exp.get("out", ExperimentConfig.out)
-    control = None
-    if "control" in data:
+    control = data.get(CONTROL_TABLE)
+    if control is not None:  # the [control] table: an RL control run after the sweep
         master = exp.get("master_seed", ExperimentConfig.master_seed)
-        control = embedded_control(data["control"], name=name, master_seed=master,
+        control = embedded_control(control, name=name, master_seed=master,
                                    out=str(pathlib.PurePath(out if isinstance(out, str) and out else ".") / "control"),
                                    check_agents=check_methods)
     optimizer_specs = tuple(parse_optimizer(i, t, check_methods) for i, t in enumerate(lists["optimizers"]))
@@ -310,7 +313,8 @@ def with_overrides(config: ExperimentConfig, *, optimizers: list[str] | None = N
     those problems and optimisers: the ``[[amortised]]`` tracks and the ``[control]`` run are left out.
     """
     changes: dict[str, Any] = {}
-    if optimizers is not None or objectives is not None:
+    narrowed = optimizers is not None or objectives is not None
+    if narrowed:
         changes["amortised"] = ()
         changes["control"] = None
     if optimizers is not None:
@@ -339,7 +343,7 @@ def with_overrides(config: ExperimentConfig, *, optimizers: list[str] | None = N
         changes["budget"] = positive_int("--budget", budget)
     if out is not None:
         changes["out"] = out
-        if config.control is not None and "control" not in changes:
+        if config.control is not None and not narrowed:
             changes["control"] = config.control.replace(out=str(pathlib.PurePath(out) / "control"))
     return config.replace(**changes)
 

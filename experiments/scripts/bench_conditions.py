@@ -3,7 +3,7 @@
     OMP_NUM_THREADS=1 python experiments/scripts/bench_conditions.py [--batch 10000] [--repeat 3]
 
 For the ride problem (stationary evaluator) and the paper step problem (closed-form step metrics): designs/s of
-``prob.evaluate(X)`` / ``prob.metrics(X)`` at the problem's own condition, and of the same call with a different,
+``prob.evaluate(X)`` (its metrics that need no reference solve) at the problem's own condition, and of the same call with a different,
 seeded random condition per row; the ratio per-row / single is the figure the README quotes.
 """
 
@@ -32,19 +32,19 @@ def main(argv=None) -> None:
     for name in ("ride", "paper"):
         prob = qcar_gym.make_problem(name)
         b = prob.bounds
-        X = b[:, 0] + rng.random((args.batch, 4)) * (b[:, 1] - b[:, 0])
+        # two batches taken in turn: the problem keeps its last batch (f then g in one pass), so every timed
+        # call is a fresh evaluation
+        batches = [b[:, 0] + rng.random((args.batch, 4)) * (b[:, 1] - b[:, 0]) for _ in range(2)]
         c = qcar_gym.condition_space(name).sample(rng, args.batch)
-        g = prob.evaluate if name == "ride" else prob.metrics
+        cheap = [m for m in prob.metric_names if m not in prob.costly_metrics]  # J_mixed: a reference per mass
+        turn = iter(range(10**9))
 
-        def f(X, conditions=None):
-            if name == "ride":
-                prob._last = None  # the ride problem keeps its last batch (f then g in one pass): time a fresh one
-            return g(X, conditions=conditions)
-        single = _rate(lambda: f(X), args.batch, args.repeat)
-        per_row = _rate(lambda: f(X, conditions=c), args.batch, args.repeat)
+        def f(conditions=None):
+            return prob.evaluate(batches[next(turn) % 2], conditions=conditions, names=cheap)
+        single = _rate(f, args.batch, args.repeat)
+        per_row = _rate(lambda: f(c), args.batch, args.repeat)
         print(f"{name:>6}: single condition {single:10.0f} designs/s   per-row conditions {per_row:10.0f} designs/s"
               f"   ratio {per_row / single:.3f}")
-
 
 if __name__ == "__main__":
     main()

@@ -67,22 +67,27 @@ def constrained() -> None:
     ride problem keeps the grid's unit-density variances per parameter set, so only the polish is left)."""
     from qcar_gym.problems.ride.problem import clear_grid_cache
 
-    cases = [("ride m=65 C 25 m/s", "ride", dict(), "AW_seat"),
-             ("ride m=95 B 15 m/s", "ride", dict(m=95.0, road_class="B", speed=15.0), "AW_seat"),
-             ("ride m=50 A 35 m/s", "ride", dict(m=50.0, road_class="A", speed=35.0), "AW_seat"),
-             ("ride m=110 C 10 m/s", "ride", dict(m=110.0, road_class="C", speed=10.0), "AW_seat"),
-             ("robust (21 masses)", "robust", dict(), "AW_seat_mean")]
+    # (label, problem, conditions, objective, other road for the warm timing: the same mass on another road
+    # reuses the kept grid of that mass)
+    cases = [("ride m=65 C 25 m/s", "ride", dict(), "AW_seat", dict(road_class="A", speed=10.0)),
+             ("ride m=95 B 15 m/s", "ride", dict(m=95.0, road_class="B", speed=15.0), "AW_seat",
+              dict(road_class="A", speed=10.0)),
+             ("ride m=50 A 35 m/s", "ride", dict(m=50.0, road_class="A", speed=35.0), "AW_seat",
+              dict(road_class="B", speed=10.0)),
+             ("ride m=110 C 10 m/s", "ride", dict(m=110.0, road_class="C", speed=10.0), "AW_seat",
+              dict(road_class="A", speed=10.0)),
+             ("robust (21 masses)", "robust", dict(), "AW_seat_mean", None)]
     qcar_gym.make_problem("ride").solve_reference("AW_seat")  # imports and first-call costs out of the timings
     print(f"\n{'constrained':22} {'v2 cold':>8} {'v2 warm':>8} {'11^4':>8} {'speed-up':>8}  v2 optimum (v2/11^4 - 1)"
           "\n(CPU s; warm: the same mass solved before on another road)")
     cold, warm = [], []
-    for label, name, kw, key in cases:
+    for label, name, kw, key, other_road in cases:
         prob = qcar_gym.make_problem(name, **kw)
         clear_grid_cache()
         new, t_new = timed(prob.solve_reference, key)
         t_warm = float("nan")
-        if name == "ride":
-            other = prob.with_conditions(road_class="A" if prob.scenario.road_class != "A" else "B", speed=10.0)
+        if other_road is not None:
+            other = prob.with_conditions(**other_road)
             clear_grid_cache()
             other.solve_reference(key)  # keeps this mass's grid
             again, t_warm = timed(prob.solve_reference, key)

@@ -33,9 +33,34 @@ import sys
 HERE = pathlib.Path(__file__).resolve()
 ROOT = HERE.parents[2]
 THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-EVALUATORS = ("step", "bump", "iso", "ride")
 ROADS = {"step": {}, "bump": {"road": "bump"},
          "iso": {"road": "iso8608", "road_kwargs": {"road_class": "C", "speed": 20.0, "seed": 1}}}
+
+
+def _step_kernel(prob):
+    from qcar_gym.metrics.step import step_metrics
+
+    return lambda x: step_metrics(prob.params, x)
+
+
+def _road_kernel(prob):
+    from qcar_gym.metrics.road import road_metrics
+
+    p = prob.params
+    z = prob.road.profile(p.t, p.h)
+    return lambda x: road_metrics(p, x, z)
+
+
+def _stationary_kernel(prob):
+    from qcar_gym.metrics.stationary import scaled_metrics, unit_variances
+
+    p, q = prob.params, prob.scenario.q
+    return lambda x: scaled_metrics(p, unit_variances(p, x), q)
+
+
+#: evaluator label -> (problem, its keywords, the metric kernel the problem's evaluate calls)
+EVALUATORS = {"step": ("paper", ROADS["step"], _step_kernel), "bump": ("paper", ROADS["bump"], _road_kernel),
+              "iso": ("paper", ROADS["iso"], _road_kernel), "ride": ("ride", {}, _stationary_kernel)}
 REFERENCES = {
     "paper m=80 mixed": ("paper", {"m": 80.0}, "mixed"),
     "bump mixed": ("paper", ROADS["bump"], "mixed"),
@@ -62,34 +87,13 @@ def child_throughput(what: str, n: int, kernel: bool) -> dict:
 
     import qcar_gym
 
-    prob = qcar_gym.make_problem("ride") if what == "ride" else qcar_gym.make_problem("paper", **ROADS[what])
+    problem, kw, kernel_of = EVALUATORS[what]
+    prob = qcar_gym.make_problem(problem, **kw)
     lo, hi = prob.bounds.T
     calls = _calls(n)
     pool = min(n * calls, 200_000) if n < 10_000 else n  # distinct designs (the ride problem memoises a batch)
     X = lo + np.random.default_rng(0).random((pool, 4)) * (hi - lo)
-    if kernel:
-        p = prob.params
-        if what == "step":
-            from qcar_gym.metrics.step import step_metrics
-
-            def fn(x):
-                return step_metrics(p, x)
-        elif what == "ride":
-            from qcar_gym.metrics.stationary import scaled_metrics, unit_variances
-
-            q = prob.scenario.q
-
-            def fn(x):
-                return scaled_metrics(p, unit_variances(p, x), q)
-        else:
-            from qcar_gym.metrics.road import road_metrics
-
-            z = prob.road.profile(p.t, p.h)
-
-            def fn(x):
-                return road_metrics(p, x, z)
-    else:
-        fn = prob.evaluate
+    fn = kernel_of(prob) if kernel else prob.evaluate
     fn(X[:2])  # imports, the problem's ideal point, caches of the road: not part of the figure
     batches = [X[(i * n) % pool: (i * n) % pool + n] for i in range(calls)]
     u0, s0, f0, _ = _usage()

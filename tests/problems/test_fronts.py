@@ -8,6 +8,7 @@ import qcar_gym
 from qcar_gym.problems import fronts
 from qcar_gym.problems.fronts import reference_front
 from qcar_gym.references import pareto
+from qcar_gym.references.front_coverage import staircase_hv
 from qcar_gym.references.pareto import nondominated_mask
 from tests.support.tolerances import STORED_G_ATOL, STORED_RTOL
 from tests.support.sampling import face_or_inside
@@ -102,9 +103,17 @@ def test_write_front_cache_replaces_a_problems_older_entries_and_keeps_the_other
 
 @pytest.mark.slow
 def test_shipped_front_regenerates(prob):
+    """Recomputed here, the shipped HA-SD front comes back: another CPU's rounding may move a point of a flat
+    stretch or add one, so the check is the normalised hypervolume (to 1e-6) and that neither front's points
+    dominate the other's by more than 1e-6 of the span."""
     fresh = fronts.compute_front(prob, ("HA", "SD"))
     shipped = reference_front(prob, ("HA", "SD"))
-    np.testing.assert_allclose(fresh.F, shipped.F, rtol=1e-9)
+    lo, hi = shipped.F.min(axis=0), shipped.F.max(axis=0)
+    Zf, Zs = ((f.F - lo) / (hi - lo) for f in (fresh, shipped))
+    hv = [staircase_hv(Z[np.argsort(Z[:, 0])]) for Z in (Zf, Zs)]
+    assert hv[0] == pytest.approx(hv[1], rel=1e-6)
+    for A, B in ((Zf, Zs), (Zs, Zf)):  # no point of A beats a point of B by more than 1e-6 in both objectives
+        assert not np.any(np.all(A[:, None, :] < B[None, :, :] - 1e-6, axis=2))
 
 
 @pytest.mark.slow

@@ -164,7 +164,8 @@ def dataset_curve(test: HeldOutSet, spec: AmortisedSpec, train: list[dict], solv
             X = np.clip(X, test.base.bounds[:, 0], test.base.bounds[:, 1])
         curve.append(curve_point(test, sum(nfev[:k]), X))
     if X is None:
-        raise ValueError(f"none of the {len(train)} dataset conditions has a feasible design")
+        raise ValueError(f"none of the {len(train)} training conditions drawn has a feasible design "
+                         f"(dataset_sizes = {list(spec.dataset_sizes)}): a larger dataset size draws more")
     return curve, X, {"train_conditions": train, "solver_nfev": nfev}
 
 
