@@ -10,7 +10,7 @@ import pathlib
 from experiments.config.amortised import AmortisedSpec
 from experiments.config.common import Table, read_toml, thaw
 from experiments.config.control import AgentSpec, ControlConfig, TaskSpec, control_config_from_dict, is_control_config
-from experiments.config.dataset import DatasetConfig, load_dataset_config
+from experiments.config.dataset import DatasetConfig, dataset_config_from_dict, load_dataset_config
 from experiments.config.extras import check_extras
 from experiments.config.mo import FrontSpec, MethodSpec, MOConfig, is_mo_config, mo_config_from_dict
 from experiments.config.single import (ExperimentConfig, OptimizerSpec, ProblemSpec, config_from_dict,
@@ -52,6 +52,6 @@ def read_saved(out_dir: str | pathlib.Path):
 
 __all__ = ["AgentSpec", "AmortisedSpec", "ControlConfig", "DatasetConfig", "ExperimentConfig", "FrontSpec",
            "MOConfig", "MethodSpec", "OptimizerSpec", "ProblemSpec", "Table", "TaskSpec", "check_extras",
-           "config_from_dict", "control_config_from_dict", "is_control_config", "is_mo_config", "load_any",
+           "config_from_dict", "control_config_from_dict", "dataset_config_from_dict", "is_control_config", "is_mo_config", "load_any",
            "load_config", "load_dataset_config", "mo_config_from_dict", "read_saved", "read_saved_config",
            "read_toml", "thaw", "with_overrides"]

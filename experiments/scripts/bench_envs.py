@@ -12,6 +12,7 @@ ratio vector / loop, the same for the SB3 adapter, and the batched evaluator alo
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 
 import gymnasium as gym
@@ -24,49 +25,61 @@ ENV_ID = "qcar_gym/SeatSuspension-v0"
 
 
 def _rate(run_once, steps_per_call: int, min_time: float) -> float:
-    """Steps per second of ``run_once`` (called repeatedly for at least ``min_time`` s, after one warm-up)."""
+    """Steps per CPU-second of ``run_once`` (called repeatedly for at least ``min_time`` CPU-s, after one
+    warm-up)."""
     run_once()
-    calls, start = 0, time.perf_counter()
+    calls, start = 0, time.process_time()
     while True:
         run_once()
         calls += 1
-        elapsed = time.perf_counter() - start
+        elapsed = time.process_time() - start
         if elapsed >= min_time:
             return calls * steps_per_call / elapsed
 
 
-def single_loop_rate(n: int, actions: np.ndarray, objective: str, min_time: float) -> float:
+def _turns(batches: list[np.ndarray]):
+    """A function returning the batches in turn: the problems keep their last batch (``f`` then ``g`` on the same
+    designs cost one evaluation), so a timing that repeated one batch would measure that memo."""
+    it = itertools.cycle(batches)
+    return lambda: next(it)
+
+
+def single_loop_rate(n: int, actions: list[np.ndarray], objective: str, min_time: float) -> float:
     env = gym.make(ENV_ID, objective=objective)
     env.reset(seed=0)
+    batch = _turns(actions)
 
     def run():
+        a = batch()
         for i in range(n):
             env.reset()
-            env.step(actions[i])
+            env.step(a[i])
 
     return _rate(run, n, min_time)
 
 
-def vector_rate(n: int, actions: np.ndarray, objective: str, min_time: float) -> float:
+def vector_rate(n: int, actions: list[np.ndarray], objective: str, min_time: float) -> float:
     envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", objective=objective)
     envs.reset(seed=0)
-    return _rate(lambda: envs.step(actions), n, min_time)
+    batch = _turns(actions)
+    return _rate(lambda: envs.step(batch()), n, min_time)
 
 
-def sb3_rate(n: int, actions: np.ndarray, objective: str, min_time: float) -> float:
+def sb3_rate(n: int, actions: list[np.ndarray], objective: str, min_time: float) -> float:
     venv = DesignVecEnv.from_problem(qcar_gym.make_problem("paper"), objective=objective, num_envs=n)
     venv.reset()
-    return _rate(lambda: venv.step(actions), n, min_time)
+    batch = _turns(actions)
+    return _rate(lambda: venv.step(batch()), n, min_time)
 
 
-def evaluator_rate(n: int, actions: np.ndarray, objective: str, min_time: float) -> float:
+def evaluator_rate(n: int, actions: list[np.ndarray], objective: str, min_time: float) -> float:
     """The batched evaluation alone (``prob.objective`` on the mapped designs): the envs' floor."""
     from qcar_gym.envs.spaces import action_to_design
 
     prob = qcar_gym.make_problem("paper")
     f = prob.objective(objective)
-    X = action_to_design(actions, prob.bounds, batched=True)
-    return _rate(lambda: f(X), n, min_time)
+    batch = _turns([action_to_design(a, prob.bounds, batched=True) for a in actions])
+    return _rate(lambda: f(batch()), n, min_time)
 
 
 def main(argv=None) -> None:
@@ -78,11 +91,11 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     print(f"objective={args.objective}, paper preset, step road; steps/s = designs evaluated per second")
-    print("ratio = vector (or SB3) steps/s / loop steps/s; 'evaluator' = prob.objective alone on the batch")
+    print("steps per CPU-second (time.process_time); ratio = vector (or SB3) / loop; 'evaluator' = prob.objective alone on the batch")
     print(f"{'N':>6} {'loop steps/s':>13} {'vector steps/s':>15} {'ratio':>7} {'SB3 steps/s':>12} {'ratio':>7}"
           f" {'evaluator/s':>12}")
     for n in args.sizes:
-        actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        actions = [rng.uniform(-1, 1, (n, 4)).astype(np.float32) for _ in range(2)]
         loop = single_loop_rate(n, actions, args.objective, args.min_time)
         vec = vector_rate(n, actions, args.objective, args.min_time)
         sb3 = sb3_rate(n, actions, args.objective, args.min_time)

@@ -15,6 +15,7 @@ On a shared machine the CPU-time rates are the comparable figures.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -69,7 +70,10 @@ def rates(prob, X, repeat: int) -> dict[int, tuple[float, float]]:
     out = {}
     for n in (1, 100, 10_000):
         reps = max(1, 200 // n) if n < 10_000 else 1
-        wall, cpu = best_time(lambda: [prob.metrics(X[:n]) for _ in range(reps)], repeat)
+        # the two halves of X in turn (the problem keeps its last batch: repeating one would time that memo)
+        turn = itertools.count()
+        wall, cpu = best_time(lambda: [prob.metrics(X[(k := next(turn) % 2) * n:(k + 1) * n]) for _ in range(reps)],
+                              repeat)
         out[n] = (n * reps / wall, n * reps / cpu)
     return out
 
@@ -80,7 +84,7 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def _designs(prob, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     lo, hi = prob.bounds.T
-    return lo + rng.random((10_000, 4)) * (hi - lo)
+    return lo + rng.random((20_000, 4)) * (hi - lo)
 
 
 def _measure_in_child(one_thread: bool, args) -> dict[int, tuple[float, float]]:

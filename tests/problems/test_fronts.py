@@ -103,15 +103,16 @@ def test_write_front_cache_replaces_a_problems_older_entries_and_keeps_the_other
 
 @pytest.mark.slow
 def test_shipped_front_regenerates(prob):
-    """Recomputed here, the shipped HA-SD front comes back: another CPU's rounding may move a point of a flat
-    stretch or add one, so the check is the normalised hypervolume (to 1e-6) and that neither front's points
-    dominate the other's by more than 1e-6 of the span."""
+    """Recomputed here, the shipped HA-SD front comes back. Rounding (another CPU, kernels equal to 1e-14) can flip
+    which of two equal gaps is halved first, so the points need not be the same: the check is that each front's
+    certified interval of the true hypervolume, ``[hv, hv (1 + hv_bound)]``, contains the other's value up to
+    that bound, and that neither front's points dominate the other's by more than 1e-6 of the span."""
     fresh = fronts.compute_front(prob, ("HA", "SD"))
     shipped = reference_front(prob, ("HA", "SD"))
     lo, hi = shipped.F.min(axis=0), shipped.F.max(axis=0)
     Zf, Zs = ((f.F - lo) / (hi - lo) for f in (fresh, shipped))
     hv = [staircase_hv(Z[np.argsort(Z[:, 0])]) for Z in (Zf, Zs)]
-    assert hv[0] == pytest.approx(hv[1], rel=1e-6)
+    assert hv[1] <= hv[0] * (1 + fresh.hv_bound) + 1e-9 and hv[0] <= hv[1] * (1 + shipped.hv_bound) + 1e-9, hv
     for A, B in ((Zf, Zs), (Zs, Zf)):  # no point of A beats a point of B by more than 1e-6 in both objectives
         assert not np.any(np.all(A[:, None, :] < B[None, :, :] - 1e-6, axis=2))
 
