@@ -91,7 +91,7 @@ def child_throughput(what: str, n: int, kernel: bool) -> dict:
     prob = qcar_gym.make_problem(problem, **kw)
     lo, hi = prob.bounds.T
     calls = _calls(n)
-    pool = min(n * calls, 200_000) if n < 10_000 else n  # distinct designs (the ride problem memoises a batch)
+    pool = n * calls  # distinct designs for every call: the problems keep their last batch (a repeat is a memo hit)
     X = lo + np.random.default_rng(0).random((pool, 4)) * (hi - lo)
     fn = kernel_of(prob) if kernel else prob.evaluate
     fn(X[:2])  # imports, the problem's ideal point, caches of the road: not part of the figure
