@@ -62,7 +62,8 @@ def _stationary_kernel(prob):
 EVALUATORS = {"step": ("paper", ROADS["step"], _step_kernel), "bump": ("paper", ROADS["bump"], _road_kernel),
               "iso": ("paper", ROADS["iso"], _road_kernel), "ride": ("ride", {}, _stationary_kernel)}
 REFERENCES = {
-    "paper m=80 mixed": ("paper", {"m": 80.0}, "mixed"),
+    "paper m=80 mixed": ("paper", {"m": 80.0}, "mixed"),  # a shipped dataset mass: the ideal point is shipped
+    "paper m=77 mixed": ("paper", {"m": 77.0}, "mixed"),  # off the dataset: cold
     "bump mixed": ("paper", ROADS["bump"], "mixed"),
     "ISO C 20 m/s mixed": ("paper", ROADS["iso"], "mixed"),
     "ride m=72.5 C 22.5 AW_seat": ("ride", {"m": 72.5, "road_class": "C", "speed": 22.5}, "AW_seat"),
@@ -202,8 +203,10 @@ def main() -> None:
             if "base" in res:
                 b, t = res["base"], res["this"]
                 line += f" | x{(b['user'] + b['sys']) / (t['user'] + t['sys']):.2f}"
-                same = b["x"] == t["x"] and b["fun"] == t["fun"]
-                line += " | same answer" if same else f" | ANSWER DIFFERS ({b['fun']!r} vs {t['fun']!r})"
+                rel = abs(t["fun"] / b["fun"] - 1.0)
+                line += (" | same answer" if b["x"] == t["x"] and b["fun"] == t["fun"] else
+                         f" | optimum {t['fun']!r}, {rel:.1e} from the base's" if rel <= 1e-9 else
+                         f" | ANSWER DIFFERS ({b['fun']!r} vs {t['fun']!r})")
             print(line, flush=True)
 
 
