@@ -20,6 +20,8 @@ import traceback
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable
 
+from experiments.infra.signals import signals_deferred
+
 #: Seconds between a pool worker's checks that the sweep's process is still alive.
 PARENT_POLL_S = 0.5
 
@@ -78,18 +80,21 @@ class _Worker:
 
     def start(self) -> None:
         """Start the process with SIGINT blocked, so that a Ctrl-C while it imports does not kill it half-way
-        (it ignores SIGINT once running); blocked here, a Ctrl-C reaches the sweep right after the start."""
+        (it ignores SIGINT once running). Here a Ctrl-C or SIGTERM waits for the start to complete
+        (:func:`~experiments.infra.signals.signals_deferred`): cut short between the spawn and the write of its
+        start-up data, the worker would read a truncated pipe and print a traceback."""
         import signal
 
         blocking = hasattr(signal, "pthread_sigmask")
-        if blocking:
-            old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-        try:
-            self.proc.start()
-        finally:
+        with signals_deferred(signal.SIGINT, signal.SIGTERM):
             if blocking:
-                signal.pthread_sigmask(signal.SIG_SETMASK, old)
-            self._child.close()
+                old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                self.proc.start()
+            finally:
+                if blocking:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, old)
+                self._child.close()
 
     def submit(self, run, out_dir: pathlib.Path, fn: Callable) -> None:
         self.conn.send((fn, run, out_dir))  # fn is pickled by name: a module-level function

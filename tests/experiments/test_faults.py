@@ -486,6 +486,36 @@ def test_a_signal_stops_the_job_keeps_what_finished_and_ends_the_workers(track, 
     assert _wait_for(lambda: not any(_running(p) for p in workers), 15)
 
 
+def test_a_sigterm_while_a_worker_starts_leaves_no_traceback(monkeypatch, tmp_path, capfd):
+    """A SIGTERM that arrives between a worker's spawn and the write of its start-up data (the sweep is ending)
+    waits until the start is complete: the worker does not read a truncated pipe and print a traceback, and it is
+    ended with the sweep."""
+    import multiprocessing.util
+
+    from experiments.infra.pool import iter_local
+    from experiments.infra.signals import Terminated, sigterm_as_interrupt
+    from tests.support.workers import single_or_die
+
+    spawn = multiprocessing.util.spawnv_passfds
+    pids = []
+
+    def spawn_then_sigterm(path, args, passfds):
+        pid = spawn(path, args, passfds)
+        if any("spawn_main" in str(a) for a in args):  # a worker (not multiprocessing's resource tracker)
+            pids.append(pid)
+            os.kill(os.getpid(), signal.SIGTERM)  # to ourselves, right after the spawn
+        return pid
+
+    monkeypatch.setattr(multiprocessing.util, "spawnv_passfds", spawn_then_sigterm)
+    with pytest.raises(Terminated), sigterm_as_interrupt():
+        for _ in iter_local(["a", "b"], tmp_path, 2, single_or_die, lambda *a: None):
+            pass
+    assert pids and _wait_for(lambda: not any(_running(p) for p in pids), 15)
+    time.sleep(0.2)
+    assert "Traceback" not in capfd.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are restored after the block
+
+
 @pytest.mark.skipif(not HAS_PROC, reason="needs /proc")
 def test_a_worker_ends_when_its_parent_is_killed():
     """The watchdog thread of a pool worker: its parent killed with SIGKILL, the worker exits by itself."""
