@@ -88,6 +88,11 @@ class _Worker:
         blocking = hasattr(signal, "pthread_sigmask")
         with signals_deferred(signal.SIGINT, signal.SIGTERM):
             if blocking:
+                # multiprocessing's resource tracker starts with the first spawned process, and its start ends by
+                # unblocking SIGINT in this thread: started first, it cannot undo the block below
+                from multiprocessing import resource_tracker
+
+                resource_tracker.ensure_running()
                 old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
             try:
                 self.proc.start()

@@ -96,13 +96,13 @@ def _modal_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None,
     """Variances at unit road-velocity density (``q = 1``) by the modal closed form and each design's worst
     eigenvalue condition number (``m`` each row's driver mass ``(n,)`` or ``None``), for one chunk of designs
     (one modal decomposition; the covariances in blocks of :data:`_BLOCK` designs)."""
-    md = modes(params, X, m)
+    ws = ws if X.shape[0] >= _KEEP_FROM else FRESH
+    md = modes(params, X, m, ws=ws)  # its arrays in the kept buffers too (a chunk's modes: several MB)
     n = md.lam.shape[0]
     out = {k: np.empty(n) for k in ("HA", "SMA", "SD", "TD", "AW_seat", "AW_head")}
     for i in range(0, n, _BLOCK):
         j = min(i + _BLOCK, n)
-        _block_variances(params, md.lam[i:j], md.v[i:j], md.den[i:j], {k: v[i:j] for k, v in out.items()},
-                         ws if n >= _KEEP_FROM else FRESH)
+        _block_variances(params, md.lam[i:j], md.v[i:j], md.den[i:j], {k: v[i:j] for k, v in out.items()}, ws)
     return out, md.cond.max(axis=1)
 
 
@@ -200,9 +200,9 @@ def lyapunov_metrics(params: Params, X, q: float | np.ndarray, m: np.ndarray | N
     return _finish(params, _lyapunov_variances(params, X, q, m), m)
 
 
-#: Designs per modal decomposition of a large batch (one call of ``modes`` per chunk: a solver's grid of up to
-#: 9^4 designs is one chunk).
-CHUNK = 8192
+#: Designs per modal decomposition of a large batch (one call of ``modes`` per chunk, its arrays and the blocks'
+#: in the kept workspace: a few MB, so that a batch of 10^6 designs stays within about 260 MB).
+CHUNK = 2048
 
 
 def unit_variances(params: Params, X: np.ndarray, m: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -486,6 +486,28 @@ def test_a_signal_stops_the_job_keeps_what_finished_and_ends_the_workers(track, 
     assert _wait_for(lambda: not any(_running(p) for p in workers), 15)
 
 
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
+def test_every_worker_starts_with_sigint_blocked_the_first_one_too():
+    """A worker starts with SIGINT blocked (a Ctrl-C to the process group while it imports would print a
+    traceback), the first one too: multiprocessing's resource tracker, which starts with the first spawned
+    process, unblocks SIGINT in the parent as it starts. In a fresh interpreter (no tracker yet), the parent's
+    mask at each worker's spawn, which the worker inherits, is recorded."""
+    code = ("import multiprocessing.util, os.path, pathlib, signal, sys, tempfile\n"
+            "from experiments.infra.pool import iter_local\n"
+            "spawn, blocked = multiprocessing.util.spawnv_passfds, []\n"
+            "def record(path, args, passfds):\n"
+            "    if any('spawn_main' in str(a) for a in args):\n"
+            "        blocked.append(signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set()))\n"
+            "    return spawn(path, args, passfds)\n"
+            "multiprocessing.util.spawnv_passfds = record\n"
+            "out = pathlib.Path(tempfile.mkdtemp())\n"
+            "done = [r for r, _ in iter_local(['a', 'b', 'c'], out, 2, os.path.join, lambda *a: None)]\n"
+            "print(sorted(done), blocked)\n")
+    got = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert got.returncode == 0, got.stderr
+    assert got.stdout.split() == ["['a',", "'b',", "'c']", "[True,", "True]"], got.stdout
+
+
 def test_a_sigterm_while_a_worker_starts_leaves_no_traceback(monkeypatch, tmp_path, capfd):
     """A SIGTERM that arrives between a worker's spawn and the write of its start-up data (the sweep is ending)
     waits until the start is complete: the worker does not read a truncated pipe and print a traceback, and it is
@@ -551,8 +573,10 @@ def test_kill_9_of_the_job_ends_its_workers_and_the_next_one_resumes(track, tmp_
     finally:
         proc.kill()
     assert json.loads((out / LOCK_FILE).read_text())["pid"] == proc.pid  # stale lock left behind
-    done = subprocess.run([sys.executable, "-m", "qcar_gym.cli", *track_args(track, out, budget=30, seeds=2,
-                                                                             jobs=2)],
+    # the next job: a smaller sweep in the same folder; the dataset the same one (another is refused: its rows
+    # would mix two datasets)
+    again = {"budget": 3, "seeds": 6} if track == "dataset" else {"budget": 30, "seeds": 2}
+    done = subprocess.run([sys.executable, "-m", "qcar_gym.cli", *track_args(track, out, jobs=2, **again)],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr  # the stale lock is taken over and the job completes
 

@@ -328,12 +328,12 @@ def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
 
     assert CACHED_GRIDS == (9, 7)
     clear_grid_cache()
-    rows = []
+    rows = []  # designs per modal decomposition (the stationary evaluator's chunks)
     real = modes_module.modes
-    monkeypatch.setattr(st, "modes", lambda params, X, m=None: rows.append(len(X)) or real(params, X, m))
+    monkeypatch.setattr(st, "modes", lambda params, X, m=None, **kw: rows.append(len(X)) or real(params, X, m, **kw))
     first = qcar_gym.make_problem("ride", m=72.0, road_class="B", speed=15.0)
     first.evaluate(penalty_designs(first.bounds, 9))  # the solver's grid (as a solve's first call sees it)
-    assert rows == [9**4]
+    assert sum(rows) == 9**4  # each grid design once (in chunks of the stationary evaluator)
     rows.clear()
     other = first.with_conditions(road_class="A", speed=30.0)
     other.solve_reference("AW_seat")  # another road at that mass: the polish alone, no grid design evaluated
@@ -342,11 +342,11 @@ def test_kept_grid_serves_every_road_and_equals_a_fresh_evaluation(monkeypatch):
     grid = penalty_designs(other.bounds)
     kept = other.evaluate(grid)
     other.evaluate(penalty_designs(other.bounds, 9))
-    assert rows == [7**4]  # the 9^4 grid was kept; the 7^4 one is evaluated once
+    assert sum(rows) == 7**4  # the 9^4 grid was kept; the 7^4 one is evaluated once
     kept_again = other.evaluate(grid)
-    assert rows == [7**4]
+    assert sum(rows) == 7**4
     fresh = other.evaluate(np.vstack([grid, grid[:1]]))  # not a kept grid: evaluated
-    assert rows == [7**4, 7**4 + 1]
+    assert sum(rows) == 2 * 7**4 + 1
     q = other.scenario.q
     direct = stationary_metrics(other.params, grid, q)
     for k in METRICS:
