@@ -10,6 +10,7 @@ seeded random condition per row; the ratio per-row / single is the figure the RE
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import numpy as np
 
@@ -37,7 +38,7 @@ def main(argv=None) -> None:
         batches = [b[:, 0] + rng.random((args.batch, 4)) * (b[:, 1] - b[:, 0]) for _ in range(2)]
         c = qcar_gym.condition_space(name).sample(rng, args.batch)
         cheap = [m for m in prob.metric_names if m not in prob.costly_metrics]  # J_mixed: a reference per mass
-        turn = iter(range(10**9))
+        turn = itertools.count()
 
         def f(conditions=None):
             return prob.evaluate(batches[next(turn) % 2], conditions=conditions, names=cheap)
