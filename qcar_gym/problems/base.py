@@ -298,13 +298,13 @@ class Problem(abc.ABC):
         if res is None:
             res = store.shipped_reference(fp, key, self.design_names)
         if res is None:
-            res = self._solve_reference(key)
+            res = store.solve_reference_now(self, key)
         return store.remember_reference(fp, key, res)
 
     def shipped_reference_entries(self) -> dict[str, ReferenceResult]:
         """Every objective's reference solved afresh, as ``qcar reference`` writes them into a reference file
         (by default each objective's :meth:`_solve_reference`)."""
-        return {k: self._solve_reference(k) for k in self.objective_names}
+        return {k: store.solve_reference_now(self, k) for k in self.objective_names}
 
     def optimum(self, objective: str | None = None) -> float:
         """The reference optimum's value ``f*`` of one objective (``nan`` where no design is feasible)."""

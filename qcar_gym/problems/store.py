@@ -17,6 +17,7 @@ from importlib import resources
 import numpy as np
 
 from qcar_gym.problems.dataset_io import Dataset, parse_dataset
+from qcar_gym.references.constrained import InfeasibleBox
 from qcar_gym.references.solver import ReferenceResult
 from qcar_gym.utils.fileio import read_package_json
 
@@ -24,12 +25,21 @@ from qcar_gym.utils.fileio import read_package_json
 REFERENCES_FILE = "references.json"
 
 
-class NoFeasibleDesign(ValueError):
+class NoFeasibleDesign(InfeasibleBox):
     """A constrained problem (or one of its conditions) has no feasible design in its box: no reference."""
 
 
 # References solved (or imported) in this process ---------------------------------------------------------------
 _SOLVED: dict[str, dict[str, ReferenceResult]] = {}
+
+
+def solve_reference_now(problem, objective: str) -> ReferenceResult:
+    """``problem._solve_reference(objective)`` (the problem's own hook); where no design is feasible, a
+    :class:`NoFeasibleDesign` that names the problem and its condition."""
+    try:
+        return problem._solve_reference(objective)
+    except InfeasibleBox as err:
+        raise NoFeasibleDesign(f"{err} (problem {problem.name!r} at condition {problem.conditions})") from None
 
 
 def known_reference(fingerprint: str, objective: str) -> ReferenceResult | None:
@@ -200,6 +210,6 @@ def shipped_reference(fingerprint: str, objective: str, design_names) -> Referen
     return res
 
 
-__all__ = ["NoFeasibleDesign", "REFERENCES_FILE", "checked_entry", "clear_shipped_cache", "export_references",
+__all__ = ["NoFeasibleDesign", "REFERENCES_FILE", "solve_reference_now", "checked_entry", "clear_shipped_cache", "export_references",
            "forget_references", "import_references", "known_reference", "remember_reference", "shipped_dataset",
            "shipped_datasets", "shipped_reference", "shipped_references", "shipped_row", "write_references"]

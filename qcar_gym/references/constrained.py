@@ -20,6 +20,11 @@ CONSTRAINED_SOLVER_VERSION = 2
 FEASIBILITY_MARGIN = 1e-12
 
 
+class InfeasibleBox(ValueError):
+    """The constrained solver found no feasible design in the box (a problem turns it into
+    :class:`qcar_gym.problems.store.NoFeasibleDesign`, naming itself and its condition)."""
+
+
 #: Grid points per axis of :func:`constrained_reference_minimum` (version 2).
 CONSTRAINED_SOLVER_GRID = 9
 
@@ -62,7 +67,7 @@ def constrained_reference_minimum(
     margin = FEASIBILITY_MARGIN
     feasible = (Gc <= -margin).all(axis=1)
     if not feasible.any():
-        raise ValueError(f"no feasible design on the {grid}^{d} grid of the box {bounds.tolist()}: every design "
+        raise InfeasibleBox(f"no feasible design on the {grid}^{d} grid of the box {bounds.tolist()}: every design "
                          f"violates a constraint (least total violation {float(np.maximum(Gc, 0).sum(1).min())!r})")
     Fm = np.where(feasible, F, np.inf)
     minima = grid_local_minima(Fm.reshape((grid,) * d))
@@ -142,5 +147,6 @@ def constrained_metric_minimum(
 
 
 
-__all__ = ["CONSTRAINED_SOLVER_GRID", "CONSTRAINED_SOLVER_VERSION", "FEASIBILITY_MARGIN", "constrained_metric_minimum",
+__all__ = ["CONSTRAINED_SOLVER_GRID", "CONSTRAINED_SOLVER_VERSION", "FEASIBILITY_MARGIN", "InfeasibleBox",
+           "constrained_metric_minimum",
            "constrained_reference_minimum"]

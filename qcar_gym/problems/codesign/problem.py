@@ -153,12 +153,7 @@ class CodesignProblem(QuarterCarProblem):
 
     # Reference optima ---------------------------------------------------------------------------------------
     def _solve_reference(self, objective: str) -> ReferenceResult:
-        try:
-            return self.solve_reference(objective)
-        except ValueError as err:
-            if isinstance(err, NoFeasibleDesign) or "no feasible design" not in str(err):
-                raise
-            raise NoFeasibleDesign(f"{err} (problem {self.name!r} at condition {self.conditions})") from None
+        return self.solve_reference(objective)
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """The constrained reference solver on the closed loop, ignoring every memo."""

@@ -34,7 +34,6 @@ from qcar_gym.model.roads import ISO8608_GD0, ISO8608Road
 from qcar_gym.problems.conditions import MASS_RANGE, ConditionSpace
 from qcar_gym.problems.penalty import PENALTY_GRID
 from qcar_gym.problems.quarter_car import QuarterCarProblem, params_overrides
-from qcar_gym.problems.store import NoFeasibleDesign
 from qcar_gym.references.solver import (CONSTRAINED_SOLVER_GRID, CONSTRAINED_SOLVER_VERSION, ReferenceResult,
                                         constrained_metric_minimum, unit_grid, unit_to_box)
 
@@ -193,12 +192,7 @@ class RideProblem(QuarterCarProblem):
     # Reference optima ---------------------------------------------------------------------------------------
     def _solve_reference(self, objective: str) -> ReferenceResult:
         """The best FEASIBLE design (:func:`qcar_gym.references.solver.constrained_reference_minimum`)."""
-        try:
-            return self.solve_reference(objective)
-        except ValueError as err:
-            if isinstance(err, NoFeasibleDesign) or "no feasible design" not in str(err):
-                raise
-            raise NoFeasibleDesign(f"{err} (problem {self.name!r} at condition {self.conditions})") from None
+        return self.solve_reference(objective)
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """Run the constrained reference solver now, ignoring every memo (keywords: the solver's, e.g. ``grid=``)."""

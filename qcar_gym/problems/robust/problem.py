@@ -304,14 +304,7 @@ class RobustProblem(Problem):
     # Reference ----------------------------------------------------------------------------------------------
     def _solve_reference(self, objective: str) -> ReferenceResult:
         """Best (feasible for every driver) design by the constrained reference solver."""
-        from qcar_gym.problems.store import NoFeasibleDesign
-
-        try:
-            return self.solve_reference(objective)
-        except ValueError as err:
-            if isinstance(err, NoFeasibleDesign) or "no feasible design" not in str(err):
-                raise
-            raise NoFeasibleDesign(f"{err} (robust problem)") from None
+        return self.solve_reference(objective)
 
     def solve_reference(self, name: str, **kwargs) -> ReferenceResult:
         """Run the constrained reference solver now, ignoring the memo."""
